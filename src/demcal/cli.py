@@ -112,17 +112,27 @@ def cmd_run(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from .calibrate.least_squares import LeastSquaresCalibration
     from .calibrate.workflow import Calibration
     from .study import load
+    methods = {"doe": (Calibration, print_doe_summary),  # [calibration] method -> engine, summary printer
+               "least_squares": (LeastSquaresCalibration, print_least_squares_summary)}
     study = load(args.study)
     if study.calibration is None:
         raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                     "targets = [\"test.observable\"], see README")])
-    summary = Calibration(study, workers=args.workers, quiet=args.quiet).run(until=args.stage)
+    method, printer = methods[study.calibration.method]
+    summary = method(study, workers=args.workers, quiet=args.quiet).run(until=args.stage)
     if args.json:
         print(json.dumps(summary, default=float))
         return EXIT_OK
-    print(f"calibration of {study.name}: targets {', '.join(summary['targets'])}")
+    printer(summary)
+    print(f"  tables: {study.outputs / 'calibration'}")
+    return EXIT_OK
+
+
+def print_doe_summary(summary: dict) -> None:
+    print(f"calibration of {summary['study']}: targets {', '.join(summary['targets'])}")
     screen = summary["screen"]
     print(f"  screen ({screen['design']}): significant {', '.join(screen['significant'])}")
     if "ascent" in summary:
@@ -139,17 +149,134 @@ def cmd_calibrate(args) -> int:
             print(f"    {name:32s} {value:12.5g}   (solutions span {lo:.4g}..{hi:.4g})")
         for name, value in r["predicted"].items():
             print(f"    predicted {name}: {value:.5g}")
+    _print_verification_and_runs(summary)
+
+
+def print_least_squares_summary(summary: dict) -> None:
+    print(f"calibration of {summary['study']} (least squares): targets {', '.join(summary['targets'])}")
+    print(f"  {summary['iterations']} iteration(s); stopped: {summary['stopped']}")
+    for name, value in summary["calibrated"].items():
+        print(f"    {name:32s} {value:12.5g}")
+    _print_verification_and_runs(summary)
+
+
+def _print_verification_and_runs(summary: dict) -> None:
     for name, v in summary.get("verification", {}).items():
         sim_std = f" ± {v['simulated_std']:.3g}" if v["simulated_std"] is not None else ""
+        z = f", z {v['z']:+.2f}" if v.get("z") is not None else ""
         print(f"  verify {name}: simulated {v['simulated']:.5g}{sim_std} ({v['replicates']} seeds) vs measured "
-              f"{v['measured']:.5g} ± {v['measured_std']:.3g}: relative error {v['relative_error']:.2%}, "
+              f"{v['measured']:.5g} ± {v['measured_std']:.3g}: relative error {v['relative_error']:.2%}{z}, "
               f"{'within' if v['within_uncertainty'] else 'OUTSIDE'} the uncertainty")
     for stage, r in summary["runs"].items():
-        print(f"  runs {stage:7s}: {r['points']} points, {r['runs']} solver runs ({r['started']} started now, "
+        points = f"{r['points']} points, " if "points" in r else ""
+        print(f"  runs {stage:7s}: {points}{r['runs']} solver runs ({r['started']} started now, "
               f"{r['runs'] - r['started']} cached, {r['failed']} failed)")
     for note in summary["notes"]:
         print(f"  note: {note}")
-    print(f"  tables: {study.folder / 'calibration'}")
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}" if v == v else "nan"
+
+
+def cmd_compare(args) -> int:
+    from .diagnosis.compare import compare
+    from .study import load
+    from .versions import current_version
+    study = load(args.study)
+    result = compare(study, args.replicates, args.workers, args.quiet)
+    if args.json:
+        print(json.dumps(result, default=float))
+        return EXIT_OK
+    t = result["totals"]
+    print(f"compare {study.name} (version {current_version(study.folder)}, effects: "
+          f"{', '.join(result['effects']) or 'none'}); parameters from {result['parameters_from']}")
+    print(f"  {'element':44s} {'measured':>18s} {'simulated':>18s} {'rel.err':>8s} {'z':>7s}")
+    for r in result["elements"]:
+        flag = "  <-- fails" if abs(r["z"]) > 2 else ""
+        print(f"  {r['element']:44s} {_fmt(r['measured']):>9s} ± {_fmt(r['measured_std']):<6s} "
+              f"{_fmt(r['simulated']):>9s} ± {_fmt(r['simulated_std']):<6s} {r['relative_error']:8.1%} "
+              f"{r['z']:+7.2f} {r['unit']}{flag}")
+    for c in result["curves"]:
+        if c["rmse"] is not None:
+            print(f"  curve {c['test']}.{c['observable']}: RMSE {c['rmse']:.4g} ({c['rmse_relative_to_peak']:.1%} of "
+                  f"the peak); departs most in '{c['worst_region']}' (z {c['worst_region_z']:+.2f})")
+    for trend in result["trends"]:
+        print(f"  trend: {trend['text']}" + (" <-- a trend" if trend["trend"] else ""))
+    print(f"  weighted error {t['weighted_error']:.3g} (chi2 {t['chi2']:.4g} over {t['elements']} elements, "
+          f"worst |z| {t['max_abs_z']:.3g})")
+    fails = result["where_it_fails"]
+    print("  where it fails: " + (", ".join(f"{f['element']} (z {f['z']:+.1f})" for f in fails) if fails else
+                                  "nowhere (every |z| <= 2)"))
+    for f in result["failures"]:
+        print(f"  failed run: {f}")
+    for note in result["notes"]:
+        print(f"  note: {note}")
+    r = result["runs"]
+    print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
+    return EXIT_OK
+
+
+def cmd_diagnose(args) -> int:
+    from .diagnosis.diagnose import diagnose
+    from .study import load
+    study = load(args.study)
+    candidates = [c.strip() for c in args.candidates.split(",")] if args.candidates else None
+    d = diagnose(study, args.replicates, args.workers, args.quiet, candidates=candidates)
+    if args.json:
+        print(json.dumps(d, default=float))
+        return EXIT_OK
+    print(f"diagnose {study.name} (effects: {', '.join(d['effects']) or 'none'}): weighted error now "
+          f"{d['weighted_error_now']:.3g}; failing: {', '.join(d['failing']) or 'none'}")
+    print(f"  {'rank':4s} {'effect':22s} {'error after':>11s} {'explains':>8s} {'beyond noise':>12s}  fixes")
+    for k, c in enumerate(d["candidates"], 1):
+        print(f"  {k:<4d} {c['effect']:22s} {c['predicted_error_after']:11.3g} {c['fraction_explained']:8.0%} "
+              f"{'yes' if c['beyond_noise'] else 'no':>12s}  {', '.join(c['fixes']) or '-'}")
+        print("       predicted: " + ", ".join(f"{n} = {v:.3g}" for n, v in c["parameters"].items()))
+    for p in d["indistinguishable"]:
+        print(f"  {p['effects'][0]} and {p['effects'][1]} cannot be told apart with these tests (cosine "
+              f"{p['cosine']:.2f}); would separate them: {'; '.join(p['separating_tests']) or 'no test in the library'}")
+    for name, why in d["refused"].items():
+        print(f"  not a candidate: {name} ({why})")
+    print(f"  {d['verdict']}")
+    r = d["runs"]
+    print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
+    return EXIT_OK
+
+
+def cmd_add_effect(args) -> int:
+    from .versions import add_effect
+    change = add_effect(Path(args.study) if not str(args.study).endswith(".toml") else Path(args.study).parent,
+                        args.effect, args.range)
+    print(f"effect {change['effect']} switched on: version {change['version']} (the previous version is kept in "
+          f"{change['archived']})")
+    for name, entry in change["parameters"].items():
+        print(f"  {name}: " + ", ".join(f"{k} = {v}" for k, v in entry.items()))
+    for name, start in change["starts"].items():
+        print(f"  {name}: starts from {start:.5g} (previous calibration)")
+    print("  next: demcal calibrate, then demcal compare / demcal ladder")
+    return EXIT_OK
+
+
+def cmd_ladder(args) -> int:
+    from .versions import ladder
+    folder = Path(args.study) if not str(args.study).endswith(".toml") else Path(args.study).parent
+    result = ladder(folder, args.replicates, args.workers, args.quiet)
+    if args.json:
+        print(json.dumps(result, default=float))
+        return EXIT_OK
+    print(f"error ladder of {result['study']}")
+    print(f"  {'v':>2s}  {'effects':32s} {'params':>6s} {'weighted error':>14s} {'worst |z|':>9s} {'AIC':>9s} "
+          f"{'BIC':>9s} {'runs':>5s}")
+    for v in result["versions"]:
+        runs = v["calibration_runs"] + v["compare_runs"] + v["diagnosis_runs"]
+        print(f"  {v['version']:>2d}  {', '.join(v['effects']) or '(none)':32s} {v['calibrated_parameters']:>6d} "
+              f"{v['weighted_error']:14.3g} {v['max_abs_z']:9.3g} {v['aic']:9.4g} {v['bic']:9.4g} {runs:>5d}"
+              + ("" if v["calibrated"] else "  (not calibrated)"))
+    names = sorted({n for v in result["versions"] for n in v["z"]})
+    for name in names:
+        print(f"      z {name:40s} " + "  ".join(f"v{v['version']} {v['z'].get(name, float('nan')):+6.2f}"
+                                                for v in result["versions"]))
     return EXIT_OK
 
 
@@ -380,12 +507,33 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
             p.add_argument("--timeout", type=float, help="seconds before the solver is killed (default: the test's)")
 
-    p = study_command("calibrate", "run the calibration chain: screen -> ascent -> rsm -> verify", cmd_calibrate)
+    p = study_command("calibrate", "calibrate the study ([calibration] method: doe chain or least_squares)",
+                      cmd_calibrate)
     p.add_argument("--stage", choices=("screen", "ascent", "rsm", "verify"), default="verify",
                    help="stop after this stage (default: verify, the whole chain)")
     p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    for name, help_, func in (
+            ("compare", "the calibrated model on every test: measured vs simulated, z-scores, where it fails",
+             cmd_compare),
+            ("diagnose", "rank the effects missing from the model by how much of the misfit each would explain",
+             cmd_diagnose),
+            ("ladder", "every model version with its errors, AIC/BIC and solver runs", cmd_ladder)):
+        p = study_command(name, help_, func)
+        p.add_argument("--replicates", type=int, default=3, help="seeds per test (default 3; at least 2)")
+        p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
+        p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "diagnose":
+            p.add_argument("--candidates", help="comma-separated effects to try (default: every effect the "
+                                                "study's tests can run)")
+    p = study_command("add-effect", "switch an effect on as a new model version (the previous one is kept)",
+                      cmd_add_effect)
+    p.add_argument("effect", metavar="EFFECT", help="see `demcal effects`")
+    p.add_argument("--range", action="append", metavar="[NAME=]LOW,HIGH",
+                   help="calibration range of the effect's parameter (repeatable; default: the registry's)")
 
     p = study_command("batch", "run every row of a parameter table on the study's tests; write a results table",
                       cmd_batch)

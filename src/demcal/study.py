@@ -63,10 +63,14 @@ class ParameterSetting:
     low: float | None = None
     high: float | None = None
     log: bool = False
+    start: float | None = None  # where a local calibration starts (add-effect sets it); default: the centre
 
     @property
     def calibrated(self) -> bool:
         return self.fixed is None
+
+    def start_value(self) -> float:
+        return self.start if self.start is not None else self.centre()
 
     def centre(self) -> float:
         if self.fixed is not None:
@@ -92,6 +96,10 @@ class CurveMeasurement:
     y: str
     x_values: tuple[float, ...]
     y_values: tuple[float, ...]
+    std: float | None = None  # uncertainty of the measured y (its unit); None: 5 % of the peak is assumed
+
+    def y_std(self) -> float:
+        return self.std if self.std is not None else 0.05 * max(abs(v) for v in self.y_values)
 
 
 @dataclass(frozen=True)
@@ -109,7 +117,7 @@ class TestDef:
 class CalibrationConfig:
     """[calibration]: the papers' chain, screen -> ascent -> rsm -> verify."""
 
-    method: str = "doe"
+    method: str = "doe"  # doe (the papers' chain) or least_squares (local, finite-difference Levenberg-Marquardt)
     targets: tuple[tuple[str, str], ...] = ()  # (test, observable) with scalar measurements
     factors: tuple[str, ...] = ()  # calibrated parameters to screen (default: all with a range)
     replicates: int = 1  # seeds per design point
@@ -120,8 +128,11 @@ class CalibrationConfig:
     ascent: dict = field(default_factory=lambda: {"step": 0.5, "max_steps": 6})
     rsm: dict = field(default_factory=lambda: {"design": "box_behnken", "face": "face_centred", "centre": 3,
                                                "alpha": 0.05, "model": "quadratic"})
+    least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 8,
+                                                         "tolerance_z": 1.0, "max_runs": 400})
 
 
+CALIBRATION_METHODS = ("doe", "least_squares")
 SCREENING_DESIGNS = ("plackett_burman", "full_factorial", "fractional_factorial")
 RSM_DESIGNS = ("box_behnken", "central_composite")
 CCD_FACES = ("face_centred", "inscribed", "circumscribed")
@@ -139,6 +150,7 @@ class Study:
     tests: dict[str, TestDef]
     calibration: CalibrationConfig | None = None
     notes: list[str] = field(default_factory=list)
+    output_dir: Path | None = None  # where calibration/ and diagnosis/ live (an archived version: versions/vN)
     _digests: dict = field(default_factory=dict, repr=False)  # per solver: templates are read once per load
 
     def template_digest(self, solver: str) -> str:
@@ -149,6 +161,21 @@ class Study:
     @property
     def file(self) -> Path:
         return self.folder / STUDY_FILE
+
+    @property
+    def outputs(self) -> Path:
+        return self.output_dir or self.folder
+
+    def with_effect(self, effect: str) -> "Study":
+        """This study with one more effect switched on, its parameters fixed at their "off" values."""
+        from dataclasses import replace
+        model = Model(self.model.contact_law, self.model.effects + (effect,))
+        extra = {n: ParameterSetting(n, fixed=v) for n, v in EFFECTS[effect].off_values.items()}
+        return replace(self, model=model, parameters={**self.parameters, **extra})
+
+    def start_values(self) -> dict[str, float]:
+        """Fixed values, and for calibrated parameters their start (or range centre)."""
+        return {n: s.start_value() for n, s in self.parameters.items()}
 
     @property
     def store(self) -> Store:
@@ -362,7 +389,12 @@ def _measurements(ck: _Checker, data: Any, where: str, geometry) -> dict:
         if entry is None:
             continue
         if observables[name].curve:
-            ck.keys(entry, at, ("file", "x", "y"), required=("file", "x", "y"))
+            ck.keys(entry, at, ("file", "x", "y", "std"), required=("file", "x", "y"))
+            curve_std = None
+            if "std" in entry:
+                curve_std = ck.number(entry["std"], f"{at}.std", Bound(0.0, lower_open=True), "(unit of y)")
+                if curve_std is None:
+                    continue
             if not all(k in entry for k in ("file", "x", "y")):
                 continue
             rel, x, y = (ck.string(entry[k], f"{at}.{k}") for k in ("file", "x", "y"))
@@ -376,7 +408,7 @@ def _measurements(ck: _Checker, data: Any, where: str, geometry) -> dict:
                 continue
             curve = _read_curve(ck, path, x, y, f"{at}.file")
             if curve:
-                out[name] = CurveMeasurement(name, path, x, y, *curve)
+                out[name] = CurveMeasurement(name, path, x, y, *curve, std=curve_std)
         else:
             ck.keys(entry, at, ("value", "std", "n"), required=("value", "std", "n"))
             value = ck.number(entry.get("value", 0.0), f"{at}.value")
@@ -419,20 +451,8 @@ def _tests(ck: _Checker, data: Any, model: Model | None) -> dict[str, TestDef]:
             if solver not in CONTACT_LAWS[model.contact_law].solvers:
                 ck.add(f"{where}.solver", f"contact law '{model.contact_law}' is not available on '{solver}'",
                        ", ".join(CONTACT_LAWS[model.contact_law].solvers))
-            for effect in model.effects:
-                moot = geometry.single_particle and EFFECTS[effect].between_particles_only
-                if solver not in EFFECTS[effect].solvers and not moot:
-                    ck.add("model.effects", f"effect '{effect}' is not available on '{solver}' (test '{name}')",
-                           ", ".join(EFFECTS[effect].solvers))
-            if solver == "yade" and {"cohesion", "bonds"} <= set(model.effects):
-                ck.add("model.effects", "on YADE, cohesion and bonds both use CohFrictMat's cohesion: switch on one")
-            for effect in model.effects:
-                if effect in geometry.unsupported_effects:
-                    ck.add("model.effects", f"geometry '{geometry_name}' (test '{name}') cannot represent effect "
-                           f"'{effect}': run it in a study without that effect")
-            for effect in geometry.required_effects:
-                if effect not in model.effects:
-                    ck.add("model.effects", f"geometry '{geometry_name}' (test '{name}') needs effect '{effect}'")
+            for field_, message, allowed in model_problems(model, name, geometry_name, solver):
+                ck.add(field_, message, allowed)
         conditions = geometry.defaults()
         given = ck.table(table.get("conditions", {}), f"{where}.conditions") or {}
         known = {c.name: c for c in geometry.conditions}
@@ -452,6 +472,27 @@ def _tests(ck: _Checker, data: Any, model: Model | None) -> dict[str, TestDef]:
         tests[name] = TestDef(name, geometry_name, solver, conditions, measurements, replicates or 1,
                               timeout or 3600.0)
     return tests
+
+
+def model_problems(model: Model, test: str, geometry_name: str, solver: str) -> list[tuple[str, str, str]]:
+    """Why a model's effects cannot run in one test: (field, message, allowed) triples, empty if they can.
+    Also decides which effects `demcal diagnose` may try."""
+    geometry = GEOMETRIES[geometry_name]
+    out = []
+    for effect in model.effects:
+        moot = geometry.single_particle and EFFECTS[effect].between_particles_only
+        if solver not in EFFECTS[effect].solvers and not moot:
+            out.append(("model.effects", f"effect '{effect}' is not available on '{solver}' (test '{test}')",
+                        ", ".join(EFFECTS[effect].solvers)))
+        if effect in geometry.unsupported_effects:
+            out.append(("model.effects", f"geometry '{geometry_name}' (test '{test}') cannot represent effect "
+                        f"'{effect}': run it in a study without that effect", ""))
+    if solver == "yade" and {"cohesion", "bonds"} <= set(model.effects):
+        out.append(("model.effects", "on YADE, cohesion and bonds both use CohFrictMat's cohesion: switch on one", ""))
+    for effect in geometry.required_effects:
+        if effect not in model.effects:
+            out.append(("model.effects", f"geometry '{geometry_name}' (test '{test}') needs effect '{effect}'", ""))
+    return out
 
 
 def _model(ck: _Checker, data: Any) -> Model | None:
@@ -492,7 +533,7 @@ def _parameters(ck: _Checker, data: Any, model: Model | None) -> dict[str, Param
         p = defs[name]
         bound = _parameter_bound(p)
         if isinstance(value, dict):
-            ck.keys(value, at, ("low", "high", "log"), required=("low", "high"))
+            ck.keys(value, at, ("low", "high", "log", "start"), required=("low", "high"))
             low = ck.number(value.get("low", 0.0), f"{at}.low", bound, p.unit)
             high = ck.number(value.get("high", 0.0), f"{at}.high", bound, p.unit)
             log = value.get("log", p.log_scale)
@@ -507,7 +548,12 @@ def _parameters(ck: _Checker, data: Any, model: Model | None) -> dict[str, Param
             if log and low <= 0:
                 ck.add(f"{at}.log", "a log-scaled range needs low > 0")
                 continue
-            out[name] = ParameterSetting(name, low=low, high=high, log=log)
+            start = None
+            if "start" in value:
+                start = ck.number(value["start"], f"{at}.start", Bound(low, high), p.unit)
+                if start is None:
+                    continue
+            out[name] = ParameterSetting(name, low=low, high=high, log=log, start=start)
         else:
             fixed = ck.number(value, at, bound, p.unit)
             if fixed is not None:
@@ -517,11 +563,12 @@ def _parameters(ck: _Checker, data: Any, model: Model | None) -> dict[str, Param
     return out
 
 
-def load(path: str | Path) -> Study:
-    """Load and validate a study folder (or its study.toml). Raises StudyInvalid listing every problem."""
+def load(path: str | Path, folder: Path | None = None, output_dir: Path | None = None) -> Study:
+    """Load and validate a study folder (or its study.toml). Raises StudyInvalid listing every problem.
+    `folder` overrides the study folder (data files, store) for an archived version's study.toml."""
     path = Path(path)
-    folder = path.parent if path.name == STUDY_FILE or path.suffix == ".toml" else path
-    file = path if path.suffix == ".toml" else folder / STUDY_FILE
+    file = path if path.suffix == ".toml" else path / STUDY_FILE
+    folder = folder or (path.parent if path.suffix == ".toml" else path)
     ck = _Checker(file, folder)
     try:
         data = tomllib.loads(file.read_text())
@@ -546,7 +593,8 @@ def load(path: str | Path) -> Study:
     calibration = _calibration(ck, data["calibration"], parameters, tests) if "calibration" in data else None
     if ck.problems:
         raise StudyInvalid(ck.problems)
-    study = Study(folder, name, description, material, wall, model, parameters, tests, calibration)
+    study = Study(folder, name, description, material, wall, model, parameters, tests, calibration,
+                  output_dir=output_dir)
     _dry_render(study, ck)
     if ck.problems:
         raise StudyInvalid(ck.problems)
@@ -592,8 +640,8 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         return None
     base = CalibrationConfig()
     ck.keys(table, "calibration", ("method", "targets", "factors", "replicates", "verify_replicates", "workers",
-                                   "screening", "ascent", "rsm"), required=("targets",))
-    method = ck.choice(table.get("method", "doe"), "calibration.method", ("doe",)) or "doe"
+                                   "screening", "ascent", "rsm", "least_squares"), required=("targets",))
+    method = ck.choice(table.get("method", "doe"), "calibration.method", CALIBRATION_METHODS) or "doe"
     targets = []
     raw_targets = table.get("targets", [])
     if not isinstance(raw_targets, list) or not raw_targets:
@@ -635,9 +683,13 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
     rsm = _sub(ck, table, "rsm", base.rsm, {
         "design": ("choice", RSM_DESIGNS), "face": ("choice", CCD_FACES), "centre": ("int", Bound(1.0, 50.0)),
         "alpha": ("number", alpha), "model": ("choice", ("linear", "interaction", "quadratic"))})
+    least = _sub(ck, table, "least_squares", base.least_squares, {
+        "step": ("number", Bound(0.01, 1.0)), "trust": ("number", Bound(0.02, 2.0)),
+        "max_iterations": ("int", Bound(1.0, 100.0)), "tolerance_z": ("number", Bound(0.0, 10.0, lower_open=True)),
+        "max_runs": ("int", Bound(1.0, 1e6))})
     ints = {}
     for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
         ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
                               integer=True)
     return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
-                             ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm)
+                             ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm, least)

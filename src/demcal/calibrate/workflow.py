@@ -47,7 +47,7 @@ class Calibration:
 
     def __post_init__(self):
         self.config = self.study.calibration
-        self.out = self.study.folder / "calibration"
+        self.out = self.study.outputs / "calibration"
         self.targets = list(self.config.targets)
         self.measured = [self.study.tests[t].measurements[o] for t, o in self.targets]
         settings = self.study.parameters

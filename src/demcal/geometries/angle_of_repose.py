@@ -68,6 +68,8 @@ class AngleOfRepose(Geometry):
         Condition("fit_band_high", "1", 0.85, "upper end of the fitted flank, fraction of heap height", 0.1, 1.0),
         Condition("max_lost_fraction", "1", 0.02, "fraction of particles that may leave the domain", 0.0, 1.0),
     )
+    reveals = {e: ("angle_of_repose_deg", "heap_height_mm", "surface_profile")
+               for e in ("cohesion", "rolling_resistance", "size_distribution", "particle_shape")}
     observables = (
         Observable("angle_of_repose_deg", "deg", "mean of the four flank angles"),
         Observable("angle_left_deg", "deg", "left flank, camera along y"),

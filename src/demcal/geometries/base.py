@@ -65,9 +65,18 @@ class Geometry(ABC):
     required_effects: tuple[str, ...] = ()
     single_particle: bool = False  # no particle-particle contacts: between-particle effects are moot
     unsupported_effects: tuple[str, ...] = ()  # effects its templates cannot represent (a study error)
+    moot_effects: tuple[str, ...] = ()  # effects that cannot change its responses (accepted, ignored)
+    # effect -> observables it changes, declared from the test's physics (not measured); the diagnosis uses it
+    # to name a test that would tell two effects apart
+    reveals: Mapping[str, tuple[str, ...]] = {}
     conditions: tuple[Condition, ...] = ()
     observables: tuple[Observable, ...] = ()
     tiny_conditions: Mapping[str, Any] = {}  # the documented test-suite size
+
+    def is_moot(self, effect: str) -> bool:
+        """True when switching `effect` on cannot change this test's responses."""
+        from ..model import EFFECTS
+        return effect in self.moot_effects or (self.single_particle and EFFECTS[effect].between_particles_only)
 
     def condition(self, name: str) -> Condition:
         return {c.name: c for c in self.conditions}[name]

@@ -22,7 +22,10 @@ class InclinedPlane(Geometry):
     description = "sphere and 2x2 clump on a plate tilted step by step; rolling and sliding onset angles"
     solvers = ("liggghts",)
     single_particle = True
-    unsupported_effects = ("size_distribution", "particle_shape")  # one sphere (and one clump) of the material radius  # the two bodies never touch each other
+    unsupported_effects = ("particle_shape",)  # the test's bodies are a sphere and a 2x2 clump by definition
+    # one sphere and one clump of the material radius (the mean size), alone on the plate: no particle pairs
+    moot_effects = ("size_distribution", "cohesion")
+    reveals = {"rolling_resistance": ("rolling_onset_angle_deg",)}
     conditions = (
         Condition("angle_step_deg", "deg", 0.25, "tilt increment", 0.01, 5.0),
         Condition("max_angle_deg", "deg", 40.0, "largest tilt", 1.0, 89.0),
@@ -49,6 +52,8 @@ class InclinedPlane(Geometry):
         return {"ntypes": 2, "neighbor_skin_m": 0.5 * r, "timestep_s": dt, "half_length_m": half_length,
                 "half_width_m": 10 * r, "floor_margin_m": r, "domain_top_m": 10 * r,
                 "ball_x_m": -0.5 * half_length, "clump_x_m": -0.5 * half_length, "clump_offset_m": 0.9 * r,
+                # side by side across the slope, 10 radii apart: they move along x and never touch
+                "ball_y_m": -5 * r, "clump_y_m": 5 * r,
                 "hold_steps": max(1, int(round(c["hold_time_s"] / dt))),
                 "settle_steps": max(1, int(round(c["settle_time_s"] / dt))),
                 "tilt_count": int(c["max_angle_deg"] / c["angle_step_deg"]) + 1, "seeds": liggghts_seeds(spec.seed)}

@@ -23,6 +23,10 @@ class ThreePointBending(Geometry):
     solvers = ("yade",)
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
+    reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "displacement_at_peak_mm", "force_displacement"),
+               "bond_moment": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
+               "bond_strength_scatter": ("peak_force_N", "displacement_at_peak_mm", "work_to_peak_mJ",
+                                         "force_displacement")}
     conditions = (
         Condition("cross_section", "", "rectangular", "rectangular strip (the shell paper) or round beam (a branch, "
                   "diameter = beam_height_mm)", choices=("rectangular", "round")),

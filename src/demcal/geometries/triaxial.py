@@ -41,6 +41,14 @@ class Triaxial(Geometry):
         Condition("numerical_damping", "1", 0.2, "YADE local (non-viscous) damping", 0.0, 0.99),
         Condition("curve_points", "1", 300, "recorded points up to max_axial_strain", 10, 100000, integer=True),
     )
+    reveals = {"cohesion": ("peak_deviator_kPa", "failure_stress_kPa", "deviator_curve"),
+               "rolling_resistance": ("peak_deviator_kPa", "failure_stress_kPa", "volumetric_strain_at_peak",
+                                      "deviator_curve", "volumetric_curve"),
+               "particle_shape": ("peak_deviator_kPa", "failure_stress_kPa", "volumetric_strain_at_peak",
+                                  "initial_modulus_MPa", "porosity", "deviator_curve", "volumetric_curve"),
+               "size_distribution": ("porosity", "initial_modulus_MPa", "volumetric_curve"),
+               "bonds": ("peak_deviator_kPa", "initial_modulus_MPa", "deviator_curve"),
+               "bond_strength_scatter": ("peak_deviator_kPa", "axial_strain_at_peak", "deviator_curve")}
     observables = (
         Observable("peak_deviator_kPa", "kPa", "highest deviator stress q = sigma_1 - sigma_3"),
         Observable("axial_strain_at_peak", "1", "axial strain at the peak deviator"),

@@ -26,6 +26,9 @@ class UniaxialCompression(Geometry):
     solvers = ("yade",)
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
+    reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "strain_at_peak", "force_displacement"),
+               "bond_moment": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
+               "bond_strength_scatter": ("peak_force_N", "strain_at_peak", "work_to_peak_mJ", "force_displacement")}
     conditions = (
         Condition("orientation", "", "axial", "axial: standing on its end; radial: lying on its side",
                   choices=("axial", "radial")),
@@ -112,6 +115,9 @@ class DirectTension(UniaxialCompression):
                   c.integer, c.choices) if c.name != "max_strain" else
         Condition("max_strain", "1", 0.01, "stop at this elongation / specimen length", 1e-4, 0.5)
         for c in UniaxialCompression.conditions if c.name != "orientation")
+    # an axial pull barely bends the bonds: bond moment hardly shows, strength scatter does
+    reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
+               "bond_strength_scatter": ("peak_force_N", "strain_at_peak", "force_displacement")}
     observables = tuple(
         Observable(o.name, o.unit, o.description.replace("plate", "grip").replace("bottom reaction / top force",
                                                                                    "bottom grip / top grip force"),

@@ -74,3 +74,29 @@ def broken_fraction(raw: dict) -> float:
     """Fraction of the initial bonds broken at the end (0 when the specimen had no bonds)."""
     initial = raw.get("bonds_initial", 0)
     return (initial - raw.get("bonds_final", 0)) / initial if initial else 0.0
+
+
+def regions(x, y, bins: int = 4) -> list[tuple[str, np.ndarray]]:
+    """Split a measured curve into the regions where a model can depart from it: (name, point indices).
+
+    A curve with a peak followed by a drop of 5 % or more (a failure curve) is split into elastic (up to
+    half the peak), pre-peak (up to 95 % of it), peak (the points within 95 % of it) and post-peak.
+    Any other curve (a profile, a hardening curve) is split into `bins` equal ranges of x."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    n = len(x)
+    i_peak = int(np.argmax(y))
+    top = y[i_peak]
+    if 0 < i_peak < n - 1 and top > 0 and y[i_peak:].min() < 0.95 * top:
+        rising = np.arange(i_peak + 1)
+        i50 = int(rising[y[: i_peak + 1] >= 0.5 * top][0])
+        i95 = int(rising[y[: i_peak + 1] >= 0.95 * top][0])
+        j95 = i_peak
+        while j95 + 1 < n and y[j95 + 1] >= 0.95 * top:
+            j95 += 1
+        parts = [("elastic", np.arange(0, i50 + 1)), ("pre_peak", np.arange(i50 + 1, i95)),
+                 ("peak", np.arange(i95, j95 + 1)), ("post_peak", np.arange(j95 + 1, n))]
+    else:
+        edges = np.linspace(x.min(), x.max(), bins + 1)
+        which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+        parts = [(f"x {edges[k]:.4g}-{edges[k + 1]:.4g}", np.flatnonzero(which == k)) for k in range(bins)]
+    return [(name, idx) for name, idx in parts if len(idx)]

@@ -1,0 +1,163 @@
+"""`demcal compare`: the calibrated model on every test of the study, against every measurement.
+
+For each element: measured ± std, simulated mean ± replicate scatter, residual, relative error and
+z = residual / sqrt(std_meas^2 + std_sim^2). For curves, the RMSE on the measured abscissae and the
+region where the model departs most. Across tests of one geometry that differ in their conditions
+(confining pressures, heap sizes, speeds), the trend of z with the condition. "Where it fails" lists
+every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from ..calibrate.tables import markdown, write_json
+from ..runs.store import atomic_write_text
+from ..study import CurveMeasurement, Study
+from .elements import (Element, Evaluator, calibrated_point, comparison_seeds, elements, failures_of,
+                       values_by_element)
+
+FAIL_Z = 2.0
+
+
+def element_row(e: Element, values: np.ndarray) -> dict:
+    ok = values[np.isfinite(values)]
+    n = len(ok)
+    mean = float(np.mean(ok)) if n else math.nan
+    sim_std = float(np.std(ok, ddof=1)) if n > 1 else 0.0
+    combined = math.sqrt(e.measured_std**2 + sim_std**2)
+    residual = mean - e.measured
+    z = residual / combined if combined > 0 else (0.0 if residual == 0 else math.copysign(math.inf, residual))
+    return {"element": e.name, "test": e.test, "observable": e.observable, "region": e.region, "unit": e.unit,
+            "measured": e.measured, "measured_std": e.measured_std, "simulated": mean, "simulated_std": sim_std,
+            "replicates": n, "residual": residual,
+            "relative_error": abs(residual) / abs(e.measured) if e.measured else math.nan, "z": z,
+            "std_assumed": e.std_assumed}
+
+
+def weighted_error(rows: list[dict]) -> dict:
+    """Totals of the z-scores: chi2 = sum z^2, the weighted error sqrt(chi2 / n), the worst |z|."""
+    z = np.array([r["z"] for r in rows if math.isfinite(r["simulated"])], dtype=float)
+    chi2 = float(np.sum(z**2))
+    return {"elements": len(z), "chi2": chi2, "weighted_error": math.sqrt(chi2 / len(z)) if len(z) else math.nan,
+            "max_abs_z": float(np.max(np.abs(z))) if len(z) else math.nan}
+
+
+def _curve_summaries(study: Study, runs, rows: list[dict]) -> list[dict]:
+    out = []
+    for test in study.tests.values():
+        for observable, m in test.measurements.items():
+            if not isinstance(m, CurveMeasurement):
+                continue
+            rmses = []
+            for r in runs.get(test.name, []):
+                curve = r.responses.get(observable) if r.ok else None
+                if curve is None:
+                    continue
+                sx, sy = curve.arrays()
+                order = np.argsort(sx)
+                mx, my = np.asarray(m.x_values), np.asarray(m.y_values)
+                inside = (mx >= sx[order][0]) & (mx <= sx[order][-1])
+                if inside.any():
+                    sim = np.interp(mx[inside], sx[order], sy[order])
+                    rmses.append(float(np.sqrt(np.mean((sim - my[inside]) ** 2))))
+            mine = [r for r in rows if r["test"] == test.name and r["observable"] == observable]
+            worst = max(mine, key=lambda r: abs(r["z"]) if math.isfinite(r["z"]) else -1, default=None)
+            out.append({"test": test.name, "observable": observable, "rmse": float(np.mean(rmses)) if rmses else None,
+                        "rmse_relative_to_peak": (float(np.mean(rmses)) / max(abs(v) for v in m.y_values)
+                                                  if rmses else None),
+                        "worst_region": worst["region"] if worst else None, "worst_region_z": worst["z"] if worst else None,
+                        "std_assumed": m.std is None})
+    return out
+
+
+def _varying_conditions(study: Study) -> dict[str, dict[str, dict]]:
+    """Per geometry with two or more tests: test -> the conditions that differ between those tests."""
+    groups: dict[str, list] = {}
+    for t in study.tests.values():
+        groups.setdefault(t.geometry, []).append(t)
+    out = {}
+    for geometry, tests in groups.items():
+        if len(tests) < 2:
+            continue
+        keys = [k for k in tests[0].conditions if len({repr(t.conditions.get(k)) for t in tests}) > 1]
+        out[geometry] = {t.name: {k: t.conditions.get(k) for k in keys} for t in tests}
+    return out
+
+
+def _trends(study: Study, rows: list[dict]) -> list[dict]:
+    """z against each numeric condition that varies across tests of one geometry (one observable)."""
+    out = []
+    for geometry, tests in _varying_conditions(study).items():
+        conditions = {k for c in tests.values() for k, v in c.items() if isinstance(v, (int, float))}
+        observables = {r["observable"] for r in rows if r["test"] in tests and not r["region"]}
+        for condition in sorted(conditions):
+            for observable in sorted(observables):
+                pts = sorted((tests[r["test"]][condition], r["z"], r["test"]) for r in rows
+                             if r["test"] in tests and r["observable"] == observable and not r["region"]
+                             and math.isfinite(r["z"]))
+                if len(pts) < 2 or len({p[0] for p in pts}) < 2:
+                    continue
+                xs, zs = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts])
+                slope = float(np.polyfit(xs, zs, 1)[0])
+                change = float(zs[-1] - zs[0])
+                out.append({"geometry": geometry, "condition": condition, "observable": observable,
+                            "points": [{"test": t, condition: x, "z": z} for x, z, t in pts],
+                            "z_slope_per_unit": slope, "z_change": change, "trend": abs(change) > FAIL_Z,
+                            "text": f"{observable} z goes {pts[0][1]:+.2f} -> {pts[-1][1]:+.2f} as {condition} goes "
+                                    f"{pts[0][0]:g} -> {pts[-1][0]:g}"})
+    return out
+
+
+def where_it_fails(rows: list[dict], study: Study) -> list[dict]:
+    varying = {t: c for tests in _varying_conditions(study).values() for t, c in tests.items()}
+    bad = [r for r in rows if math.isfinite(r["simulated"]) and abs(r["z"]) > FAIL_Z]
+    bad.sort(key=lambda r: -abs(r["z"]))
+    return [{"element": r["element"], "z": r["z"], "relative_error": r["relative_error"],
+             "conditions": varying.get(r["test"], {})} for r in bad]
+
+
+def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet: bool = False,
+            evaluator: Evaluator | None = None, write: bool = True) -> dict:
+    evaluator = evaluator or Evaluator(workers, quiet)
+    point, source = calibrated_point(study)
+    items = elements(study)
+    seeds = comparison_seeds(max(2, replicates))
+    (runs,) = evaluator.run([(study, point, list(study.tests))], seeds, label="compare")
+    values = values_by_element(runs, items)
+    rows = [element_row(e, values[e.name]) for e in items]
+    result = {"study": study.name, "effects": list(study.model.effects), "parameters": point,
+              "parameters_from": source,
+              "calibrated": [n for n, s in study.parameters.items() if s.calibrated],
+              "seeds": seeds, "elements": rows, "totals": weighted_error(rows),
+              "curves": _curve_summaries(study, runs, rows), "trends": _trends(study, rows),
+              "where_it_fails": where_it_fails(rows, study), "failures": failures_of(runs),
+              "runs": vars(evaluator.count)}
+    assumed = sorted({r["element"].split("[")[0] for r in rows if r["std_assumed"]})
+    result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
+                       if assumed else [])
+    if write:
+        out = study.outputs / "diagnosis"
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out, "compare", result)
+        atomic_write_text(out / "compare.md", compare_markdown(result))
+    return result
+
+
+def compare_markdown(result: dict) -> str:
+    frame = pd.DataFrame(result["elements"])[["element", "unit", "measured", "measured_std", "simulated",
+                                               "simulated_std", "replicates", "relative_error", "z"]]
+    t = result["totals"]
+    lines = [f"# Comparison: {result['study']} (effects: {', '.join(result['effects']) or 'none'})", "",
+             f"Parameters from {result['parameters_from']}; seeds {result['seeds']}.", "", markdown(frame, 4),
+             f"Weighted error sqrt(sum z^2 / n) = {t['weighted_error']:.3g} over {t['elements']} elements "
+             f"(chi2 {t['chi2']:.3g}, worst |z| {t['max_abs_z']:.3g}).", "", "## Where it fails (|z| > 2)", ""]
+    lines += [f"- {f['element']}: z = {f['z']:+.2f}, relative error {f['relative_error']:.1%}"
+              + (f" ({', '.join(f'{k}={v}' for k, v in f['conditions'].items())})" if f["conditions"] else "")
+              for f in result["where_it_fails"]] or ["- nowhere: every |z| <= 2"]
+    if result["trends"]:
+        lines += ["", "## Trends across conditions", ""] + [f"- {t['text']}" + (" (a trend)" if t["trend"] else "")
+                                                         for t in result["trends"]]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,181 @@
+"""Model versions of a study, and the error ladder.
+
+study.toml is always the current version. `demcal add-effect` archives it first, with its outputs:
+
+    STUDY/versions/v1/study.toml         the file as it was
+    STUDY/versions/v1/calibration/       its calibration tables and summary
+    STUDY/versions/v1/diagnosis/         its comparison and diagnosis
+
+then edits study.toml in place (comments and layout kept, by tomlkit): the effect goes into
+model.effects and its parameters into [parameters] with a calibration range (the registry's default
+unless --range is given) and a start value (the diagnosis's prediction when there is one). The
+previously calibrated parameters start from their calibrated values. The run store is shared: runs
+are keyed by their full specification, so nothing is ever run twice across versions.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import tomlkit
+
+from .errors import Problem, StudyInvalid, did_you_mean
+from .model import EFFECTS
+from .params import PARAMETERS
+from .runs.store import atomic_write_text
+from .study import STUDY_FILE, Study, load
+
+VERSIONS = "versions"
+OUTPUT_DIRS = ("calibration", "diagnosis")
+
+
+def archived(folder: Path) -> list[Path]:
+    root = folder / VERSIONS
+    if not root.is_dir():
+        return []
+    found = [p for p in root.iterdir() if p.is_dir() and p.name[1:].isdigit() and (p / STUDY_FILE).is_file()]
+    return sorted(found, key=lambda p: int(p.name[1:]))
+
+
+def current_version(folder: Path) -> int:
+    return len(archived(folder)) + 1
+
+
+def load_version(folder: Path, version: int) -> Study:
+    """Version N of the study: archived ones read their study.toml with the study folder's data and store."""
+    versions = archived(folder)
+    if version == len(versions) + 1:
+        return load(folder)
+    if not 1 <= version <= len(versions):
+        raise StudyInvalid([Problem(str(folder), "--version", f"no version {version}",
+                                    f"1..{len(versions) + 1}")])
+    path = versions[version - 1]
+    return load(path / STUDY_FILE, folder=folder, output_dir=path)
+
+
+def _parse_ranges(study: Study, effect: str, ranges: list[str]) -> dict[str, tuple[float, float]]:
+    names = list(EFFECTS[effect].off_values)
+    out, problems = {}, []
+    for text in ranges:
+        name, sep, rest = text.rpartition("=")
+        if not sep:
+            if len(names) != 1:
+                problems.append(Problem("--range", text, f"effect '{effect}' has {len(names)} parameters: "
+                                        "give NAME=low,high", ", ".join(names)))
+                continue
+            name, rest = names[0], text
+        if name not in names:
+            problems.append(Problem("--range", name, f"not a parameter of effect '{effect}'" +
+                                    did_you_mean(name, names), ", ".join(names)))
+            continue
+        try:
+            low, high = (float(v) for v in rest.split(","))
+        except ValueError:
+            problems.append(Problem("--range", text, "expected low,high", "two numbers, e.g. 0,0.3"))
+            continue
+        p = PARAMETERS[name]
+        if not (math.isfinite(low) and math.isfinite(high) and low < high and p.admits(low) and p.admits(high)):
+            problems.append(Problem("--range", name, f"{low:g},{high:g} is not a range within physical bounds",
+                                    f"low < high within {p.bounds_text()}"))
+            continue
+        out[name] = (low, high)
+    if problems:
+        raise StudyInvalid(problems)
+    return out
+
+
+def _predicted_start(study: Study, effect: str) -> dict[str, float]:
+    path = study.outputs / "diagnosis" / "diagnosis.json"
+    if not path.is_file():
+        return {}
+    data = json.loads(path.read_text())
+    for c in data.get("candidates", []):
+        if c["effect"] == effect:
+            return {**c["parameters"], **c.get("recalibrated", {})}
+    return {}
+
+
+def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> dict:
+    """Switch `effect` on as a new version of the study; returns what changed."""
+    study = load(folder)
+    if effect not in EFFECTS:
+        raise StudyInvalid([Problem("add-effect", effect, "no such effect" + did_you_mean(effect, EFFECTS),
+                                    ", ".join(EFFECTS))])
+    if effect in study.model.effects:
+        raise StudyInvalid([Problem(str(study.file), "model.effects", f"effect '{effect}' is already switched on")])
+    limits = _parse_ranges(study, effect, ranges or [])
+    doc = tomlkit.parse(study.file.read_text())
+    effects = doc["model"].setdefault("effects", tomlkit.array())
+    effects.append(effect)
+    params = doc.setdefault("parameters", tomlkit.table())
+    predicted = _predicted_start(study, effect)
+    calibration = json.loads((study.outputs / "calibration" / "summary.json").read_text()) \
+        if (study.outputs / "calibration" / "summary.json").is_file() else {}
+    previous = calibration.get("calibrated", {})
+    added = {}
+    for name in EFFECTS[effect].off_values:
+        low, high = limits.get(name, PARAMETERS[name].default_range)
+        entry = tomlkit.inline_table()
+        entry.update({"low": low, "high": high})
+        if PARAMETERS[name].log_scale and low > 0:
+            entry["log"] = True
+        if name in predicted and low <= predicted[name] <= high:
+            entry["start"] = float(f"{predicted[name]:.6g}")
+        params[name] = entry
+        added[name] = dict(entry)
+    starts = {}
+    for name, setting in study.parameters.items():  # the calibrated ones continue from where they were
+        start = previous.get(name, predicted.get(name))
+        if setting.calibrated and start is not None and setting.low <= start <= setting.high and name in params:
+            value = params[name]
+            if isinstance(value, dict):
+                value["start"] = float(f"{start:.6g}")
+                starts[name] = float(start)
+    if "calibration" in doc and "factors" in doc["calibration"]:
+        for name in EFFECTS[effect].off_values:
+            doc["calibration"]["factors"].append(name)
+    text = tomlkit.dumps(doc)
+    trial = folder / ".study.new.toml"
+    trial.write_text(text)
+    try:
+        load(trial, folder=folder)  # the new version must be valid before anything moves
+    finally:
+        trial.unlink()
+    version = current_version(folder)
+    target = folder / VERSIONS / f"v{version}"
+    target.mkdir(parents=True, exist_ok=False)
+    shutil.copy2(study.file, target / STUDY_FILE)
+    for name in OUTPUT_DIRS:
+        if (folder / name).is_dir():
+            shutil.move(str(folder / name), str(target / name))
+    atomic_write_text(study.file, text)
+    return {"archived": str(target.relative_to(folder)), "version": version + 1, "effect": effect,
+            "parameters": added, "starts": starts}
+
+
+def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet: bool = False) -> dict:
+    """Each version with its effects, calibrated parameters, errors, AIC/BIC and solver runs. A version
+    without a comparison is compared now (from the store where its runs exist)."""
+    from .diagnosis.compare import compare
+    rows = []
+    for version in range(1, current_version(folder) + 1):
+        study = load_version(folder, version)
+        path = study.outputs / "diagnosis" / "compare.json"
+        result = json.loads(path.read_text()) if path.is_file() else compare(study, replicates, workers, quiet)
+        calibration = study.outputs / "calibration" / "summary.json"
+        summary = json.loads(calibration.read_text()) if calibration.is_file() else {}
+        p = len(result["calibrated"])
+        t = result["totals"]
+        runs = sum(stage.get("runs", 0) for stage in summary.get("runs", {}).values())
+        diag = study.outputs / "diagnosis" / "diagnosis.json"
+        diagnosis = json.loads(diag.read_text()) if diag.is_file() else {}
+        rows.append({"version": version, "effects": result["effects"], "calibrated_parameters": p,
+                     "calibrated": bool(summary), "elements": t["elements"], "chi2": t["chi2"],
+                     "weighted_error": t["weighted_error"], "max_abs_z": t["max_abs_z"],
+                     "aic": t["chi2"] + 2 * p, "bic": t["chi2"] + p * math.log(max(t["elements"], 1)),
+                     "z": {e["element"]: e["z"] for e in result["elements"]},
+                     "calibration_runs": runs, "compare_runs": result["runs"]["runs"],
+                     "diagnosis_runs": diagnosis.get("runs", {}).get("runs", 0)})
+    return {"study": folder.name, "versions": rows}
