@@ -4,7 +4,6 @@ sensitivities, add-effect's edits and refusals."""
 from __future__ import annotations
 
 import math
-import textwrap
 
 import numpy as np
 import pytest

@@ -31,6 +31,7 @@ class Effect:
     off_values: dict  # parameter name -> value that means the effect is off
     order: int  # position in the solver's keyword list (LIGGGHTS: cohesion before rolling_friction)
     between_particles_only: bool = False  # acts only between particles: moot in single-particle tests
+    slow_on: tuple[str, ...] = ()  # solvers on which it multiplies run times: diagnose tries it only when asked
 
     @property
     def parameters(self) -> tuple[ParameterDef, ...]:
@@ -74,7 +75,7 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in [
            {"particle_radius_spread": 0.0}, order=30),
     Effect("particle_shape", "Particles are elongated rigid clumps of two overlapping spheres (LIGGGHTS "
            "multisphere, YADE clumps) instead of spheres: they interlock and resist rolling.", ("liggghts", "yade"),
-           {"particle_aspect_ratio": 1.0}, order=31),
+           {"particle_aspect_ratio": 1.0}, order=31, slow_on=("liggghts",)),
 ]}
 
 

@@ -18,7 +18,7 @@ from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES, ResponseError
 from .model import CONTACT_LAWS, EFFECTS, Model
 from .numbers import NotANumber
-from .params import PARAMETERS, ParameterDef
+from .params import ParameterDef
 from .runs.spec import RunSpec
 from .runs.store import Store
 from .solvers import SOLVERS
@@ -673,7 +673,6 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
                    + did_you_mean(str(name), calibrated), ", ".join(calibrated))
     if len(factors) < 1:
         ck.add("calibration.factors", "at least one parameter needs a {low, high} range to calibrate")
-    positive = Bound(0.0, lower_open=True)
     alpha = Bound(0.0, 0.5, lower_open=True)
     screening = _sub(ck, table, "screening", base.screening, {
         "design": ("choice", SCREENING_DESIGNS), "runs": ("int", Bound(0.0, 1000.0)),

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from ..runs.batch import run_many
-from ..study import ScalarMeasurement, Study
+from ..study import Study
 from . import ascent as climb
 from . import designs
 from .anova import analyze, reduce

@@ -13,11 +13,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..calibrate.tables import markdown, write_json
-from ..runs.store import atomic_write_text
+from ..calibrate.tables import markdown
 from ..study import CurveMeasurement, Study
 from .elements import (Element, Evaluator, calibrated_point, comparison_seeds, elements, failures_of,
-                       values_by_element)
+                       values_by_element, write_result)
 
 FAIL_Z = 2.0
 
@@ -139,10 +138,7 @@ def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet
     result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
                        if assumed else [])
     if write:
-        out = study.outputs / "diagnosis"
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out, "compare", result)
-        atomic_write_text(out / "compare.md", compare_markdown(result))
+        write_result(study, "compare", result, compare_markdown(result))
     return result
 
 

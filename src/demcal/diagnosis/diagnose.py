@@ -24,12 +24,10 @@ import math
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
-from ..calibrate.tables import write_json
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
-from ..runs.store import atomic_write_text
 from ..study import Study, model_problems
-from .elements import Evaluator, calibrated_point, comparison_seeds, elements
+from .elements import Evaluator, calibrated_point, comparison_seeds, elements, write_result
 from .sensitivity import Sensitivity, Unknown, calibrated_unknown, candidate_unknowns, linear_fit, measure
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
@@ -38,9 +36,11 @@ SIGNIFICANT_T = 2.5
 PARALLEL_COSINE = 0.9
 
 
-def candidate_effects(study: Study) -> tuple[list[str], dict[str, str]]:
-    """Effects not in the model that every test of the study can run; and why the others cannot."""
+def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[list[str], dict[str, str]]:
+    """Effects not in the model that every test of the study can run; and why the others cannot.
+    An effect that is slow on one of the study's solvers is tried only when `asked` names it."""
     chosen, refused = [], {}
+    solvers = {t.solver for t in study.tests.values()}
     for name in EFFECTS:
         if name in study.model.effects:
             continue
@@ -50,6 +50,9 @@ def candidate_effects(study: Study) -> tuple[list[str], dict[str, str]]:
             refused[name] = problems[0]
         elif all(GEOMETRIES[t.geometry].is_moot(name) for t in study.tests.values()):
             refused[name] = "no test of the study responds to it"
+        elif solvers & set(EFFECTS[name].slow_on) and name not in (asked or []):
+            refused[name] = (f"slow on {', '.join(sorted(solvers & set(EFFECTS[name].slow_on)))} (many times a "
+                             "sphere run): name it in --candidates to try it")
         else:
             chosen.append(name)
     return chosen, refused
@@ -75,7 +78,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
              candidates: list[str] | None = None, evaluator: Evaluator | None = None, write: bool = True) -> dict:
     evaluator = evaluator or Evaluator(workers, quiet)
     point, source = calibrated_point(study)
-    allowed, refused = candidate_effects(study)
+    allowed, refused = candidate_effects(study, candidates)
     if candidates:
         unknown = [c for c in candidates if c not in allowed]
         if unknown:
@@ -95,10 +98,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refused": refused,
                    "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
-        out = study.outputs / "diagnosis"
-        out.mkdir(parents=True, exist_ok=True)
-        write_json(out, "diagnosis", result)
-        atomic_write_text(out / "diagnosis.md", diagnosis_markdown(result))
+        write_result(study, "diagnosis", result, diagnosis_markdown(result))
     return result
 
 

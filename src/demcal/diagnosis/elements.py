@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -150,5 +149,11 @@ def calibrated_point(study: Study) -> tuple[dict[str, float], str]:
     return current, "not calibrated yet: fixed values and range starts/centres"
 
 
-def read_json(path: Path):
-    return json.loads(path.read_text()) if path.is_file() else None
+def write_result(study: Study, name: str, data: dict, markdown_text: str) -> None:
+    """STUDY/diagnosis/<name>.json and .md (of this version: an archived one writes into its folder)."""
+    from ..calibrate.tables import write_json
+    from ..runs.store import atomic_write_text
+    out = study.outputs / "diagnosis"
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out, name, data)
+    atomic_write_text(out / f"{name}.md", markdown_text)
