@@ -26,6 +26,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
+from ..params import PARAMETERS
 from ..study import Study, model_problems
 from .elements import Evaluator, calibrated_point, comparison_seeds, elements, write_result
 from .sensitivity import Sensitivity, Unknown, calibrated_unknown, candidate_unknowns, linear_fit, measure
@@ -48,6 +49,9 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
         problems = [p[1] for t in study.tests.values() for p in model_problems(trial, t.name, t.geometry, t.solver)]
         if problems:
             refused[name] = problems[0]
+        elif not all(PARAMETERS[p].admits(off) for p, off in EFFECTS[name].off_values.items()):
+            refused[name] = ("its 'off' is not a value of its parameters (it switches on all at once, not a "
+                             "little): add it with add-effect and compare the versions in the ladder")
         elif all(GEOMETRIES[t.geometry].is_moot(name) for t in study.tests.values()):
             refused[name] = "no test of the study responds to it"
         elif solvers & set(EFFECTS[name].slow_on) and name not in (asked or []):
