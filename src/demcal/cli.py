@@ -244,10 +244,14 @@ def cmd_diagnose(args) -> int:
     return EXIT_OK
 
 
+def _study_folder(args) -> Path:
+    path = Path(args.study)
+    return path.parent if path.suffix == ".toml" else path
+
+
 def cmd_add_effect(args) -> int:
     from .versions import add_effect
-    change = add_effect(Path(args.study) if not str(args.study).endswith(".toml") else Path(args.study).parent,
-                        args.effect, args.range)
+    change = add_effect(_study_folder(args), args.effect, args.range)
     print(f"effect {change['effect']} switched on: version {change['version']} (the previous version is kept in "
           f"{change['archived']})")
     for name, entry in change["parameters"].items():
@@ -260,8 +264,7 @@ def cmd_add_effect(args) -> int:
 
 def cmd_ladder(args) -> int:
     from .versions import ladder
-    folder = Path(args.study) if not str(args.study).endswith(".toml") else Path(args.study).parent
-    result = ladder(folder, args.replicates, args.workers, args.quiet)
+    result = ladder(_study_folder(args), args.replicates, args.workers, args.quiet)
     if args.json:
         print(json.dumps(result, default=float))
         return EXIT_OK

@@ -42,12 +42,6 @@ class LeastSquaresCalibration:
         self.items: list[Element] = elements(self.study, list(self.config.targets))
         self.evaluator = Evaluator(self.workers, self.quiet)
 
-    def _values(self, coded: dict[str, float]) -> dict[str, float]:
-        values = self.study.start_values()
-        for u in self._unknowns(values):
-            values[u.name] = u.actual(coded[u.name])
-        return values
-
     def _unknowns(self, values: dict[str, float]):
         return [calibrated_unknown(self.study, n, values[n], self.cfg["step"]) for n in self.config.factors]
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..diagnosis.elements import comparison_seeds
 from ..runs.batch import run_many
 from ..study import Study
 from . import ascent as climb
@@ -22,7 +23,6 @@ from .solve import solve
 from .tables import write_json, write_table
 
 STAGES = ("screen", "ascent", "rsm", "verify")
-VERIFY_SEED_BASE = 1000  # verification seeds differ from design seeds
 
 
 def target_name(target: tuple[str, str]) -> str:
@@ -249,7 +249,7 @@ class Calibration:
 
     def verify(self, point: dict[str, float]) -> dict:
         k = self.config.verify_replicates
-        seeds = [VERIFY_SEED_BASE + i for i in range(1, k + 1)]
+        seeds = comparison_seeds(k)  # not the design seeds; the same as `demcal compare`'s, which reuses them
         frame = self.evaluate("verify", [point], seeds)
         row = frame.iloc[0]
         out = {}
