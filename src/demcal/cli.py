@@ -69,7 +69,7 @@ def cmd_render(args) -> int:
 def cmd_run(args) -> int:
     from .geometries import GEOMETRIES
     from .responses.curves import Curve
-    from .runs.runner import execute
+    from .runs.executors import Job, run_job
     from .runs.store import responses_to_json
     from .study import load
     study = load(args.study)
@@ -79,9 +79,9 @@ def cmd_run(args) -> int:
     if sys.stderr.isatty() and not args.json:
         from rich.console import Console
         with Console(stderr=True).status(f"running {test.geometry} on {test.solver}…"):
-            result = execute(spec, study.store, study.folder, timeout)
+            result = run_job(Job(spec, study.store, study.folder, timeout))
     else:
-        result = execute(spec, study.store, study.folder, timeout)
+        result = run_job(Job(spec, study.store, study.folder, timeout))
     for warning in result.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     if args.json:
@@ -478,6 +478,9 @@ def cmd_effects(args) -> int:
     return EXIT_OK
 
 
+RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="demcal", description="demcal: calibrate DEM models against laboratory tests, driving LIGGGHTS and YADE headless")
     parser.add_argument("--version", action="version", version=f"demcal {__version__}")
@@ -487,6 +490,13 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=help_)
         p.add_argument("study", metavar="STUDY", help="study folder (holding study.toml) or the study.toml file")
         p.set_defaults(func=func)
+        if name in RUNNING_COMMANDS:
+            p.add_argument("--executor", choices=("local", "dask"), default="local",
+                           help="where solver runs execute: this machine (default) or a Dask cluster")
+            p.add_argument("--scheduler", metavar="ADDRESS",
+                           help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a "
+                                "LocalCluster on 127.0.0.1, one single-threaded worker per --workers)")
+            p.add_argument("--verbose", action="store_true", help="one line per completed run on stderr")
         return p
 
     p = sub.add_parser("init", help="write a commented, valid study to fill in",
@@ -586,10 +596,18 @@ def _terminate(signum, frame):  # SIGTERM (a kill, a batch system) behaves like 
 
 def main(argv: list[str] | None = None) -> int:
     import signal
+    from .runs import batch, executors
+    from .runs.batch import TooManyFailures
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
     try:
+        if getattr(args, "executor", None):
+            executors.choose("dask" if args.scheduler else args.executor, args.scheduler)
+            batch.VERBOSE["on"] = args.verbose
         return args.func(args)
+    except TooManyFailures as exc:
+        print(f"stopped: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except StudyInvalid as exc:
         for problem in exc.problems:
             print(f"error: {problem}", file=sys.stderr)
@@ -607,6 +625,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"interrupted: {stopped} running solver(s) stopped; completed runs are kept and the next call "
               "runs the rest", file=sys.stderr)
         return 130
+    finally:
+        executors.CHOICE.close()
 
 
 if __name__ == "__main__":

@@ -128,6 +128,7 @@ class CalibrationConfig:
     ascent: dict = field(default_factory=lambda: {"step": 0.5, "max_steps": 6})
     rsm: dict = field(default_factory=lambda: {"design": "box_behnken", "face": "face_centred", "centre": 3,
                                                "alpha": 0.05, "model": "quadratic"})
+    max_failed_fraction: float = 0.5  # more failed runs than this in one batch stop the calibration
     least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 8,
                                                          "tolerance_z": 1.0, "max_runs": 400})
 
@@ -640,7 +641,8 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         return None
     base = CalibrationConfig()
     ck.keys(table, "calibration", ("method", "targets", "factors", "replicates", "verify_replicates", "workers",
-                                   "screening", "ascent", "rsm", "least_squares"), required=("targets",))
+                                   "screening", "ascent", "rsm", "least_squares", "max_failed_fraction"),
+            required=("targets",))
     method = ck.choice(table.get("method", "doe"), "calibration.method", CALIBRATION_METHODS) or "doe"
     targets = []
     raw_targets = table.get("targets", [])
@@ -690,5 +692,8 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
     for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
         ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
                               integer=True)
+    failed = ck.number(table.get("max_failed_fraction", base.max_failed_fraction), "calibration.max_failed_fraction",
+                       Bound(0.0, 1.0))
     return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
-                             ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm, least)
+                             ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm,
+                             failed if failed is not None else base.max_failed_fraction, least)

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from ..diagnosis.elements import comparison_seeds
-from ..runs.batch import run_many
+from ..runs.batch import check_failure_limit, run_many
 from ..study import Study
 from . import ascent as climb
 from . import designs
@@ -69,6 +69,7 @@ class Calibration:
         timeouts = [self.study.tests[t].timeout_s for _, t, _ in where]
         results = run_many(specs, self.study.store, self.study.folder, timeouts, self.workers or None,
                            label=stage, quiet=self.quiet)
+        check_failure_limit(results, f"calibration stage {stage}", self.config.max_failed_fraction)
         keys = {r.key for r in results}
         stats = self.runs.setdefault(stage, StageRuns())
         stats.points += len(points)

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..geometries import GEOMETRIES
 from ..responses.curves import Curve, regions
-from ..runs.batch import run_many
+from ..runs.batch import check_failure_limit, run_many
 from ..runs.store import RunResult
 from ..study import CurveMeasurement, ScalarMeasurement, Study
 
@@ -117,6 +117,8 @@ class Evaluator:
         first = points[0][0]
         results = run_many(specs, first.store, first.folder, timeouts, self.workers, label=label, quiet=self.quiet)
         self.count.add(results)
+        limit = first.calibration.max_failed_fraction if first.calibration else 0.5
+        check_failure_limit(results, label, limit)
         out: list[dict[str, list[RunResult]]] = [{} for _ in points]
         for result, (i, test) in zip(results, where):
             out[i].setdefault(test, []).append(result)

@@ -65,6 +65,7 @@ class Geometry(ABC):
     required_effects: tuple[str, ...] = ()
     single_particle: bool = False  # no particle-particle contacts: between-particle effects are moot
     unsupported_effects: tuple[str, ...] = ()  # effects its templates cannot represent (a study error)
+    timestep_condition: str | None = None  # the condition a failure handler may lower (halve the time step)
     moot_effects: tuple[str, ...] = ()  # effects that cannot change its responses (accepted, ignored)
     # effect -> observables it changes, declared from the test's physics (not measured); the diagnosis uses it
     # to name a test that would tell two effects apart

@@ -33,6 +33,7 @@ class DropTest(Geometry):
     name = "drop_test"
     description = "a sphere dropped from rest onto a plate; restitution from rebound velocity and height"
     solvers = ("liggghts", "yade")
+    timestep_condition = "timestep_rayleigh_fraction"
     single_particle = True
     unsupported_effects = ("size_distribution", "particle_shape")  # one sphere (and one clump) of the material radius
     conditions = (

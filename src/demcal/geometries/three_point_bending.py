@@ -21,6 +21,7 @@ class ThreePointBending(Geometry):
     name = "three_point_bending"
     description = "bonded beam on two supports loaded at mid-span by a punch at constant speed"
     solvers = ("yade",)
+    timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
     reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "displacement_at_peak_mm", "force_displacement"),

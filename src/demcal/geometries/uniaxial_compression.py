@@ -24,6 +24,7 @@ class UniaxialCompression(Geometry):
     name = "uniaxial_compression"
     description = "bonded cylinder compressed between plates, standing (axial) or lying (radial)"
     solvers = ("yade",)
+    timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
     reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "strain_at_peak", "force_displacement"),

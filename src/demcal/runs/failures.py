@@ -13,6 +13,7 @@ class Reason(IntEnum):
     SOLVER_ERROR = 120  # an error line in the solver's log
     TIMEOUT = 130
     INTERRUPTED = 140  # stopped by the user (Ctrl-C)
+    OUTPUT_FLOOD = 150  # killed: the solver's output grew past DEMCAL_MAX_OUTPUT_MB
     MISSING_OUTPUT = 200
     PARSE_ERROR = 210
     NON_FINITE_RESPONSE = 220

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import signal
 import subprocess
 import threading
@@ -68,9 +69,19 @@ def _non_finite(responses: dict) -> list[str]:
     return bad
 
 
+MAX_OUTPUT_BYTES = int(float(os.environ.get("DEMCAL_MAX_OUTPUT_MB", "500")) * 1e6)  # per stdout/stderr file
+OUTPUT_CHECK_S = 1.0
+OUTPUT_FLOOD = -1000  # launch's code for "killed: the solver flooded its output"
+SETPRIV = shutil.which("setpriv")  # util-linux: the solver dies with demcal, even on a SIGKILL of demcal
+
+
 def launch(argv: list[str], run_dir: Path, env_extra: dict[str, str], timeout_s: float) -> tuple[int | None, float]:
-    """Start argv in run_dir in a new session; return (exit code or None on timeout, wall seconds)."""
+    """Start argv in run_dir in a new session; return (exit code or None on timeout, wall seconds).
+    Its own session lets a timeout kill the whole tree; the parent-death signal (setpriv, Linux) kills it
+    if demcal itself is killed with SIGKILL, which no handler can catch."""
     env = {**os.environ, **env_extra}
+    if SETPRIV:
+        argv = [SETPRIV, "--pdeathsig", "KILL", "--", *argv]
     if _STOPPING.is_set():  # demcal is being stopped: start nothing new
         raise KeyboardInterrupt
     start = time.monotonic()
@@ -80,10 +91,23 @@ def launch(argv: list[str], run_dir: Path, env_extra: dict[str, str], timeout_s:
         with _RUNNING_LOCK:
             _RUNNING.add(process)
         try:
-            code = process.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            _kill_group(process)
-            return None, time.monotonic() - start
+            code = None
+            while code is None:  # wait, watching the time and the size of the output files
+                left = timeout_s - (time.monotonic() - start)
+                if left <= 0:
+                    _kill_group(process)
+                    return None, time.monotonic() - start
+                try:
+                    code = process.wait(timeout=min(left, OUTPUT_CHECK_S))
+                except subprocess.TimeoutExpired:
+                    if max((run_dir / STDOUT).stat().st_size, (run_dir / STDERR).stat().st_size) > MAX_OUTPUT_BYTES:
+                        _kill_group(process)
+                        for name in (STDOUT, STDERR):  # keep the head, drop the flood
+                            path = run_dir / name
+                            with open(path, "rb") as handle:
+                                head = handle.read(20000)
+                            path.write_bytes(head + b"\n[demcal: output truncated]\n")
+                        return OUTPUT_FLOOD, time.monotonic() - start
         except BaseException:  # Ctrl-C or a kill of demcal: take the solver tree down with us
             _kill_group(process)
             (run_dir / INCOMPLETE).write_text("interrupted before the solver finished\n")
@@ -128,6 +152,11 @@ def execute(spec: RunSpec, store: Store, study_dir: Path | None, timeout_s: floa
     if stored is not None and stored.ok:
         stored.cached = True
         return _refresh(stored, adapter, geometry)
+    if stored is not None and stored.corrected_by:  # a failure handler fixed it before: use the fix
+        fixed = store.load(stored.corrected_by)
+        if fixed is not None and fixed.ok:
+            fixed.cached = True
+            return _refresh(fixed, adapter, geometry)
     if stored is not None:  # a failed earlier attempt: run again, keep its reason
         previous = stored.previous_failures + [stored.failure.to_json()]
 
@@ -150,11 +179,27 @@ def execute(spec: RunSpec, store: Store, study_dir: Path | None, timeout_s: floa
     except (NotANumber, TypeError, ResponseError, jinja2.TemplateError) as exc:
         return finish(Failure(Reason.RENDER_ERROR, f"could not render the input: {exc}"), save=False)
 
+    try:
+        with store.claim(key, timeout_s) as claim:
+            if claim.result is not None:  # another process ran it while we waited for its claim
+                claim.result.cached = True
+                return _refresh(claim.result, adapter, geometry)
+            return _run(spec, store, timeout_s, key, version, adapter, geometry, files, finish)
+    except TimeoutError as exc:  # another live process holds the claim for longer than the run may take
+        return finish(Failure(Reason.TIMEOUT, str(exc)), save=False)
+
+
+def _run(spec, store, timeout_s, key, version, adapter, geometry, files, finish) -> RunResult:
+    """Launch the rendered input (under the run's claim) and turn every outcome into a RunResult."""
     run_dir = store.prepare(key, spec, version, files)
     code, wall = launch(adapter.command(run_dir), run_dir, adapter.environment(), timeout_s)
     if code is None:
         return finish(Failure(Reason.TIMEOUT, f"no result after {timeout_s:g} s; process group killed",
                               tail(run_dir / STDOUT)), wall=wall)
+    if code == OUTPUT_FLOOD:
+        return finish(Failure(Reason.OUTPUT_FLOOD, f"killed: the solver wrote more than {MAX_OUTPUT_BYTES / 1e6:g} MB "
+                              "of output (DEMCAL_MAX_OUTPUT_MB); the first lines are kept",
+                              tail(run_dir / STDERR)), wall=wall)
     failure = adapter.failure(run_dir, code)
     if failure:
         return finish(failure, wall=wall)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -58,6 +59,8 @@ class RunResult:
     run_dir: Path | None = None
     warnings: list[str] = field(default_factory=list)
     previous_failures: list[dict] = field(default_factory=list)
+    corrections: list[dict] = field(default_factory=list)  # failure handlers that led to this run
+    corrected_by: str | None = None  # a failed run: the key of the corrected run that worked
 
     @property
     def ok(self) -> bool:
@@ -72,7 +75,8 @@ class RunResult:
             "spec": self.spec.to_json(), "responses": responses_to_json(self.responses),
             "failure": self.failure.to_json() if self.failure else None,
             "wall_time_s": self.wall_time_s, "warnings": self.warnings,
-            "previous_failures": self.previous_failures,
+            "previous_failures": self.previous_failures, "corrections": self.corrections,
+            "corrected_by": self.corrected_by,
         }
 
     @classmethod
@@ -83,11 +87,74 @@ class RunResult:
             failure=Failure.from_json(data["failure"]) if data.get("failure") else None,
             wall_time_s=data.get("wall_time_s", 0.0), run_dir=run_dir,
             warnings=data.get("warnings", []), previous_failures=data.get("previous_failures", []),
+            corrections=data.get("corrections", []), corrected_by=data.get("corrected_by"),
         )
 
 
 class CorruptRun(Exception):
     pass
+
+
+CLAIM_POLL_S = 0.5
+
+
+class Claim:
+    """`runs/<key>.claim`, created exclusively (O_EXCL: atomic on local and NFSv3+ filesystems) before a
+    run starts and removed when it ends, so two processes or Dask workers sharing a store never run one
+    key at once. A claim whose process is gone (same host, dead pid: a SIGKILL) is stale and taken over.
+    Waiting on a live claim ends when the other process's result appears (`result`) or its claim goes."""
+
+    def __init__(self, store: "Store", key: str, timeout_s: float):
+        self.store, self.key, self.timeout_s = store, key, timeout_s
+        self.path = store.root / f"{key}.claim"
+        self.result: RunResult | None = None
+        self.held = False
+
+    def _owner_alive(self) -> bool:
+        try:
+            host, pid = self.path.read_text().split()[:2]
+        except (OSError, ValueError):
+            return True  # being written, or unreadable: assume alive and wait
+        if host != socket.gethostname():
+            return True
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            return False
+        except (PermissionError, ValueError):
+            return True
+        return True
+
+    def __enter__(self) -> "Claim":
+        self.store.root.mkdir(parents=True, exist_ok=True)
+        deadline = time.monotonic() + self.timeout_s + 60.0
+        while True:
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                if not self._owner_alive():
+                    self.path.unlink(missing_ok=True)
+                    continue
+                done = self.store.load(self.key)
+                if done is not None and done.ok:
+                    self.result = done
+                    return self
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"run {self.key} is claimed by {self.path.read_text().strip()} "
+                                       f"and did not finish in {self.timeout_s:g} s")
+                time.sleep(CLAIM_POLL_S)
+                continue
+            with os.fdopen(fd, "w") as handle:
+                handle.write(f"{socket.gethostname()} {os.getpid()} {time.time():.0f}\n")
+            self.held = True
+            done = self.store.load(self.key)  # finished between our cache check and the claim
+            if done is not None and done.ok:
+                self.result = done
+            return self
+
+    def __exit__(self, *exc) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
 
 
 class Store:
@@ -124,6 +191,9 @@ class Store:
         target = self.root / f"{key}.corrupt-{int(time.time())}"
         shutil.move(str(self.run_dir(key)), str(target))
         return target
+
+    def claim(self, key: str, timeout_s: float) -> Claim:
+        return Claim(self, key, timeout_s)
 
     def prepare(self, key: str, spec: RunSpec, solver_version: str, files: dict[str, str]) -> Path:
         """A clean directory with spec.json and the rendered input files."""

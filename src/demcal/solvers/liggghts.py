@@ -6,6 +6,8 @@ lost (SOLVERS.md).
 """
 from __future__ import annotations
 
+import os
+
 import functools
 import re
 import shutil
@@ -34,6 +36,10 @@ def _version(executable: str) -> str:
     return match.group(1).strip() if match else "unknown"
 
 
+MPI_QUIET = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader", "OMPI_MCA_pml": "ob1",
+             "OMPI_MCA_oob_tcp_if_include": "lo"}
+
+
 class LiggghtsAdapter(SolverAdapter):
     name = "liggghts"
     input_file = "in.liggghts"
@@ -58,7 +64,10 @@ class LiggghtsAdapter(SolverAdapter):
                 "-log", LOG, "-echo", "log"]
 
     def environment(self) -> dict[str, str]:
-        return {"OMP_NUM_THREADS": str(solver_threads())}
+        # LIGGGHTS is an MPI program: as an Open MPI singleton it would start an `orted` daemon and listen
+        # on TCP ports of every interface (0.0.0.0). One process needs neither: no daemon, shared memory
+        # only. Checked from the socket table in tests/test_execution_real.py.
+        return {"OMP_NUM_THREADS": str(solver_threads()), **{k: os.environ.get(k, v) for k, v in MPI_QUIET.items()}}
 
     def failure(self, run_dir: Path, returncode: int) -> Failure | None:
         texts = [(run_dir / name).read_text(errors="replace") if (run_dir / name).exists() else ""
