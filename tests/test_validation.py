@@ -127,6 +127,22 @@ def test_curve_without_named_columns(tmp_path):
     assert_field(problems, "tests[0] (repose).measurements.surface_profile.file", "no column radius_mm", "r_mm")
 
 
+def test_template_override_may_not_link_out_of_the_study(tmp_path):
+    (tmp_path / "secret.j2").write_text("{{ 1 }}\n")
+    (tmp_path / "s" / "templates" / "liggghts").mkdir(parents=True)  # problems_for's study folder is s/
+    (tmp_path / "s" / "templates" / "liggghts" / "angle_of_repose.j2").symlink_to(tmp_path / "secret.j2")
+    problems = problems_for(tmp_path, REPOSE_STUDY)
+    assert_field(problems, "templates/liggghts/angle_of_repose.j2", "outside the study folder")
+
+
+def test_data_file_linked_out_of_the_study_is_refused(tmp_path):
+    (tmp_path / "outside.csv").write_text("radius_mm,height_mm\n0,1\n1,0\n")
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "profile.csv").symlink_to(tmp_path / "outside.csv")
+    problems = problems_for(tmp_path, REPOSE_STUDY + CURVE.format(file="profile.csv"))
+    assert_field(problems, "tests[0] (repose).measurements.surface_profile.file", "outside the study folder")
+
+
 def test_data_path_may_not_escape(tmp_path):
     (tmp_path / "outside.csv").write_text("radius_mm,height_mm\n0,1\n1,0\n")
     problems = problems_for(tmp_path, REPOSE_STUDY + CURVE.format(file="../outside.csv"))

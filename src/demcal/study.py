@@ -592,6 +592,7 @@ def load(path: str | Path, folder: Path | None = None, output_dir: Path | None =
     if material and "sieve" in material and model and "size_distribution" not in model.effects:
         ck.add("material.sieve", "a sieve table needs the size_distribution effect in model.effects")
     calibration = _calibration(ck, data["calibration"], parameters, tests) if "calibration" in data else None
+    _template_overrides(ck, folder)
     if ck.problems:
         raise StudyInvalid(ck.problems)
     study = Study(folder, name, description, material, wall, model, parameters, tests, calibration,
@@ -600,6 +601,18 @@ def load(path: str | Path, folder: Path | None = None, output_dir: Path | None =
     if ck.problems:
         raise StudyInvalid(ck.problems)
     return study
+
+
+def _template_overrides(ck: _Checker, folder: Path) -> None:
+    """Template overrides are the study's own files: a link that leads out of the study folder is refused."""
+    templates = folder / "templates"
+    if not templates.is_dir():
+        return
+    root = folder.resolve()
+    for path in sorted(templates.rglob("*")):
+        if root not in path.resolve().parents:
+            ck.add(f"templates/{path.relative_to(templates)}", "points outside the study folder",
+                   "template files inside the study folder")
 
 
 def _dry_render(study: Study, ck: _Checker) -> None:

@@ -1,0 +1,183 @@
+"""Execution benchmarks (issue 7): overhead, parallel efficiency, cache, load. Prints measured ratios.
+
+    .venv/bin/python benchmarks/execution.py [--runs 10] [--load 200] [--repeats 3]
+
+All runs are tiny inclined-plane tests on LIGGGHTS (about 0.5-1 s each), each point a different
+friction so that nothing is cached unless the benchmark says so. The machine is noisy: each timing is
+repeated and the median is quoted, and ratios are taken between runs made side by side.
+
+- overhead: N decks rendered by demcal and run directly by the solver, one after another, versus the
+  same N through `demcal batch --workers 1` (fresh store): ratio of wall times (goal <= 1.02).
+- parallel efficiency: 8 runs with 1 worker versus 2 workers: T1 / (2 T2) (goal >= 0.95).
+- cache: the same batch again: solver runs started (goal 0) and wall time.
+- load: a batch of --load runs through the local executor and a Dask LocalCluster: completed =
+  submitted, failures counted with reasons, peak memory (max RSS) of the orchestrating process.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+
+STUDY = """
+[study]
+name = "bench-incline"
+[material]
+density_kg_m3 = 2500.0
+poisson_ratio = 0.3
+youngs_modulus_Pa = 5.0e6
+particle_radius_m = 0.0015
+[model]
+contact_law = "hertz_mindlin"
+effects = ["rolling_resistance"]
+[parameters]
+friction_pp = 0.5
+friction_pw = { low = 0.1, high = 0.7 }
+restitution_pp = 0.5
+restitution_pw = 0.5
+rolling_friction_pp = 0.0
+rolling_friction_pw = 0.05
+[[tests]]
+name = "incline"
+geometry = "inclined_plane"
+solver = "liggghts"
+timeout_s = 120
+[tests.conditions]
+angle_step_deg = 0.5
+max_angle_deg = 35.0
+"""
+
+
+def make_study(root: Path) -> Path:
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "study.toml").write_text(STUDY)
+    return root
+
+
+def table(folder: Path, n: int, offset: int = 0) -> Path:
+    path = folder / f"points-{n}-{offset}.csv"
+    path.write_text("friction_pw\n" + "".join(f"{0.1 + 0.6 * (i + offset) / (n + offset + 1):.6f}\n"
+                                                for i in range(n)))
+    return path
+
+
+def demcal(*args: str) -> float:
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "demcal.cli", *args], check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def overhead(root: Path, n: int) -> tuple[float, float]:
+    """Direct solver runs of demcal-rendered decks vs the same runs through demcal batch (1 worker)."""
+    from demcal.runs.runner import launch
+    from demcal.solvers import SOLVERS
+    from demcal.study import load
+    study = make_study(root / "overhead")
+    points = table(study, n)
+    spec_study = load(study)
+    adapter = SOLVERS["liggghts"]
+    decks = []
+    for i, line in enumerate(points.read_text().split()[1:]):
+        spec = spec_study.spec("incline", {"friction_pw": float(line)})
+        folder = root / "direct" / str(i)
+        folder.mkdir(parents=True)
+        from demcal.runs.runner import render_files
+        for name, text in render_files(spec, study).items():
+            (folder / name).write_text(text)
+        decks.append(folder)
+    start = time.perf_counter()
+    for folder in decks:  # the solver alone, the same command and environment demcal uses
+        code, _ = launch(adapter.command(folder), folder, adapter.environment(), 120)
+        assert code == 0
+    direct = time.perf_counter() - start
+    shutil.rmtree(study / "runs", ignore_errors=True)
+    through = demcal("batch", str(study), "--table", str(points), "--workers", "1", "--quiet")
+    shutil.rmtree(root / "direct")
+    return direct, through
+
+
+def parallel(root: Path, repeats: int) -> list[tuple[float, float]]:
+    out = []
+    for r in range(repeats):
+        study = make_study(root / f"parallel-{r}")
+        points = table(study, 8, offset=100 + r)
+        t1 = demcal("batch", str(study), "--table", str(points), "--workers", "1", "--quiet")
+        shutil.rmtree(study / "runs")
+        t2 = demcal("batch", str(study), "--table", str(points), "--workers", "2", "--quiet")
+        out.append((t1, t2))
+    return out
+
+
+def cache(root: Path) -> tuple[float, float, int]:
+    study = make_study(root / "cache")
+    points = table(study, 8, offset=300)
+    first = demcal("batch", str(study), "--table", str(points), "--quiet")
+    second = demcal("batch", str(study), "--table", str(points), "--quiet")
+    import csv
+    with open(study / "batch" / f"{points.stem}-results.csv") as handle:
+        started = sum(1 for row in csv.DictReader(handle) if row["cached"] == "False")
+    return first, second, started
+
+
+def load_test(root: Path, n: int, executor: str) -> dict:
+    """In this process, through the Python API, so that max RSS is the orchestrator's alone."""
+    from demcal.runs import executors
+    from demcal.runs.batch import run_many
+    from demcal.study import load
+    study_dir = make_study(root / f"load-{executor}")
+    study = load(study_dir)
+    specs = [study.spec("incline", {"friction_pw": 0.1 + 0.6 * i / n}) for i in range(n)]
+    executors.choose(executor)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    results = run_many(specs, study.store, study.folder, [120.0] * n, workers=2, quiet=True)
+    wall = time.perf_counter() - start
+    executors.CHOICE.close()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    failed = Counter(r.failure.reason.name.lower() for r in results if not r.ok)
+    return {"submitted": n, "completed": sum(1 for r in results if r.ok), "failed": dict(failed), "wall_s": wall,
+            "peak_rss_mb": peak / 1024, "rss_before_mb": before / 1024}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=10, help="runs in the overhead comparison")
+    parser.add_argument("--load", type=int, default=200, help="runs in the load test")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="demcal-bench-exec-"))
+    print(f"machine: {os.cpu_count()} cores; {sys.platform}; work in {root}")
+    ratios = []
+    for r in range(args.repeats):
+        direct, through = overhead(root / f"o{r}", args.runs)
+        ratios.append(through / direct)
+        print(f"overhead  repeat {r + 1}: {args.runs} runs direct {direct:.2f} s, through demcal batch {through:.2f} s, "
+              f"ratio {through / direct:.3f}")
+    print(f"overhead: median ratio {statistics.median(ratios):.3f} (goal <= 1.02)")
+    pairs = parallel(root, args.repeats)
+    eff = [t1 / (2 * t2) for t1, t2 in pairs]
+    for (t1, t2), e in zip(pairs, eff):
+        print(f"parallel  8 runs: 1 worker {t1:.2f} s, 2 workers {t2:.2f} s, efficiency {e:.3f}")
+    print(f"parallel: median efficiency {statistics.median(eff):.3f} of ideal (goal >= 0.95)")
+    first, second, started = cache(root)
+    print(f"cache: first batch {first:.2f} s, second {second:.2f} s, solver runs started by the second: {started}")
+    for executor in ("local", "dask"):
+        r = load_test(root, args.load, executor)
+        print(f"load ({executor}): submitted {r['submitted']}, completed {r['completed']}, failed {r['failed'] or 0}, "
+              f"{r['wall_s']:.1f} s, peak RSS of the orchestrating process {r['peak_rss_mb']:.0f} MB")
+    shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
