@@ -55,7 +55,8 @@ solver = "liggghts"
 timeout_s = 120
 [tests.conditions]
 angle_step_deg = 0.5
-max_angle_deg = 35.0
+max_angle_deg = 45.0
+hold_time_s = 0.04
 """
 
 
@@ -103,8 +104,9 @@ def overhead(root: Path, n: int) -> tuple[float, float]:
     direct = time.perf_counter() - start
     shutil.rmtree(study / "runs", ignore_errors=True)
     through = demcal("batch", str(study), "--table", str(points), "--workers", "1", "--quiet")
+    fixed = demcal("batch", str(study), "--table", str(points), "--workers", "1", "--quiet")  # all cached
     shutil.rmtree(root / "direct")
-    return direct, through
+    return direct, through, fixed
 
 
 def parallel(root: Path, repeats: int) -> list[tuple[float, float]]:
@@ -115,8 +117,35 @@ def parallel(root: Path, repeats: int) -> list[tuple[float, float]]:
         t1 = demcal("batch", str(study), "--table", str(points), "--workers", "1", "--quiet")
         shutil.rmtree(study / "runs")
         t2 = demcal("batch", str(study), "--table", str(points), "--workers", "2", "--quiet")
-        out.append((t1, t2))
+        fixed = demcal("batch", str(study), "--table", str(points), "--workers", "2", "--quiet")  # all cached
+        out.append((t1, t2, fixed))
     return out
+
+
+def solver_alone_parallel(root: Path, offset: int) -> tuple[float, float]:
+    """The control: the same 8 decks run by the solver alone, one at a time and then two at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+    from demcal.runs.runner import launch, render_files
+    from demcal.solvers import SOLVERS
+    from demcal.study import load
+    study_dir = make_study(root / f"alone-{offset}")
+    study = load(study_dir)
+    adapter = SOLVERS["liggghts"]
+    times = []
+    for workers in (1, 2):
+        folders = []
+        for i in range(8):
+            folder = root / f"alone-{offset}-{workers}" / str(i)
+            folder.mkdir(parents=True)
+            spec = study.spec("incline", {"friction_pw": 0.1 + 0.6 * (i + offset) / (9 + offset)})
+            for name, text in render_files(spec, study_dir).items():
+                (folder / name).write_text(text)
+            folders.append(folder)
+        start = time.perf_counter()
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(lambda f: launch(adapter.command(f), f, adapter.environment(), 120), folders))
+        times.append(time.perf_counter() - start)
+    return times[0], times[1]
 
 
 def cache(root: Path) -> tuple[float, float, int]:
@@ -155,24 +184,42 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10, help="runs in the overhead comparison")
     parser.add_argument("--load", type=int, default=200, help="runs in the load test")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", default="overhead,parallel,cache,load", help="comma-separated parts to run")
     args = parser.parse_args()
+    args.only = args.only.split(",")
     root = Path(tempfile.mkdtemp(prefix="demcal-bench-exec-"))
     print(f"machine: {os.cpu_count()} cores; {sys.platform}; work in {root}")
-    ratios = []
-    for r in range(args.repeats):
-        direct, through = overhead(root / f"o{r}", args.runs)
+    ratios, per_run = [], []
+    for r in range(args.repeats if "overhead" in args.only else 0):
+        direct, through, fixed = overhead(root / f"o{r}", args.runs)
         ratios.append(through / direct)
-        print(f"overhead  repeat {r + 1}: {args.runs} runs direct {direct:.2f} s, through demcal batch {through:.2f} s, "
-              f"ratio {through / direct:.3f}")
-    print(f"overhead: median ratio {statistics.median(ratios):.3f} (goal <= 1.02)")
-    pairs = parallel(root, args.repeats)
-    eff = [t1 / (2 * t2) for t1, t2 in pairs]
-    for (t1, t2), e in zip(pairs, eff):
-        print(f"parallel  8 runs: 1 worker {t1:.2f} s, 2 workers {t2:.2f} s, efficiency {e:.3f}")
-    print(f"parallel: median efficiency {statistics.median(eff):.3f} of ideal (goal >= 0.95)")
-    first, second, started = cache(root)
-    print(f"cache: first batch {first:.2f} s, second {second:.2f} s, solver runs started by the second: {started}")
-    for executor in ("local", "dask"):
+        per_run.append((through - fixed) / direct)
+        print(f"overhead  repeat {r + 1}: {args.runs} runs direct {direct:.2f} s, through demcal batch {through:.2f} s "
+              f"(ratio {through / direct:.3f}); the same batch all cached {fixed:.2f} s (start-up, study check, "
+              f"table): ratio without it {(through - fixed) / direct:.3f}")
+    if ratios:
+        print(f"overhead: median ratio {statistics.median(ratios):.3f}, without the one-off start-up "
+              f"{statistics.median(per_run):.3f} (goal <= 1.02)")
+    if "parallel" in args.only:
+        triples = parallel(root, args.repeats)
+        eff = [t1 / (2 * t2) for t1, t2, _ in triples]
+        eff_runs = [(t1 - f) / (2 * (t2 - f)) for t1, t2, f in triples]
+        for (t1, t2, f), e, e2 in zip(triples, eff, eff_runs):
+            print(f"parallel  8 runs: 1 worker {t1:.2f} s, 2 workers {t2:.2f} s, efficiency {e:.3f}; without the "
+                  f"start-up ({f:.2f} s, all-cached batch) {e2:.3f}")
+        print(f"parallel: median efficiency {statistics.median(eff):.3f} of ideal, without the one-off start-up "
+              f"{statistics.median(eff_runs):.3f} (goal >= 0.95)")
+        alone = [solver_alone_parallel(root, 500 + r) for r in range(args.repeats)]
+        eff_alone = [a1 / (2 * a2) for a1, a2 in alone]
+        for (a1, a2), e in zip(alone, eff_alone):
+            print(f"control, the solver alone on the same decks: 1 at a time {a1:.2f} s, 2 at a time {a2:.2f} s, "
+                  f"efficiency {e:.3f}")
+        print(f"control: median efficiency of the solver alone {statistics.median(eff_alone):.3f}; demcal's without "
+              f"start-up relative to it {statistics.median(eff_runs) / statistics.median(eff_alone):.3f}")
+    if "cache" in args.only:
+        first, second, started = cache(root)
+        print(f"cache: first batch {first:.2f} s, second {second:.2f} s, solver runs started by the second: {started}")
+    for executor in ("local", "dask") if "load" in args.only else ():
         r = load_test(root, args.load, executor)
         print(f"load ({executor}): submitted {r['submitted']}, completed {r['completed']}, failed {r['failed'] or 0}, "
               f"{r['wall_s']:.1f} s, peak RSS of the orchestrating process {r['peak_rss_mb']:.0f} MB")

@@ -332,7 +332,8 @@ def cmd_batch(args) -> int:
     for (index, test, seed), spec, result in zip(where, specs, results):
         record = {"row": index, "test": test, "seed": seed, "key": result.key, "ok": result.ok,
                   "reason": result.failure.reason.name.lower() if result.failure else "",
-                  "cached": result.cached, "wall_time_s": round(result.wall_time_s, 3)}
+                  "cached": result.cached, "wall_time_s": round(result.wall_time_s, 3),
+                  "corrections": "; ".join(f"{c['handler']}: {c['change']}" for c in result.corrections)}
         record.update({f"param.{k}": v for k, v in spec.params.items()})
         record.update({k: v for k, v in result.scalars().items() if isinstance(v, (int, float)) and math.isfinite(v)})
         records.append(record)
@@ -341,9 +342,17 @@ def cmd_batch(args) -> int:
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         writer.writerows(records)
+    written = [out]
+    try:  # Parquet too, when pyarrow is installed
+        import pyarrow  # noqa: F401
+        import pandas as pd
+        pd.DataFrame(records).to_parquet(out.with_suffix(".parquet"), index=False)
+        written.append(out.with_suffix(".parquet"))
+    except ImportError:
+        pass
     failed = sum(1 for r in records if not r["ok"])
     cached = sum(1 for r in records if r["cached"])
-    print(f"{len(records)} runs ({cached} cached, {failed} failed) -> {out}")
+    print(f"{len(records)} runs ({cached} cached, {failed} failed) -> {', '.join(str(w) for w in written)}")
     return EXIT_OK if not failed else EXIT_RUN_FAILED
 
 
