@@ -212,8 +212,7 @@ def cmd_compare(args) -> int:
         print(f"  failed run: {f}")
     for note in result["notes"]:
         print(f"  note: {note}")
-    r = result["runs"]
-    print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
+    _print_diagnosis_footer(result, study)
     return EXIT_OK
 
 
@@ -239,9 +238,13 @@ def cmd_diagnose(args) -> int:
     for name, why in d["refused"].items():
         print(f"  not a candidate: {name} ({why})")
     print(f"  {d['verdict']}")
-    r = d["runs"]
-    print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
+    _print_diagnosis_footer(d, study)
     return EXIT_OK
+
+
+def _print_diagnosis_footer(result: dict, study) -> None:
+    r = result["runs"]
+    print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
 
 
 def _study_folder(args) -> Path:
