@@ -113,10 +113,12 @@ def cmd_run(args) -> int:
 
 def cmd_calibrate(args) -> int:
     from .calibrate.least_squares import LeastSquaresCalibration
+    from .calibrate.optuna_search import OptunaCalibration
     from .calibrate.workflow import Calibration
     from .study import load
     methods = {"doe": (Calibration, print_doe_summary),  # [calibration] method -> engine, summary printer
-               "least_squares": (LeastSquaresCalibration, print_least_squares_summary)}
+               "least_squares": (LeastSquaresCalibration, print_least_squares_summary),
+               "optuna": (OptunaCalibration, print_optuna_summary)}
     study = load(args.study)
     if study.calibration is None:
         raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
@@ -160,8 +162,21 @@ def print_least_squares_summary(summary: dict) -> None:
     _print_verification_and_runs(summary)
 
 
+def print_optuna_summary(summary: dict) -> None:
+    print(f"calibration of {summary['study']} (optuna, {summary['sampler']}): targets {', '.join(summary['targets'])}")
+    print(f"  {summary['trials']} trial(s), {summary['failed_trials']} failed; stopped: {summary['stopped']}; best trial "
+          f"{summary['best_trial']} (objective {summary['objective']:.4g}); storage {summary['storage']}")
+    for name, value in summary["calibrated"].items():
+        print(f"    {name:32s} {value:12.5g}")
+    _print_verification_and_runs(summary)
+
+
 def _print_verification_and_runs(summary: dict) -> None:
     for name, v in summary.get("verification", {}).items():
+        if v.get("curve_objective"):
+            print(f"  verify {name}: curve {v['curve_objective']} {v['simulated']:.4g}, scaled by the curve's std "
+                  f"{v['z']:.3g}, {'within' if v['within_uncertainty'] else 'OUTSIDE'} 2 std")
+            continue
         sim_std = f" ± {v['simulated_std']:.3g}" if v["simulated_std"] is not None else ""
         z = f", z {v['z']:+.2f}" if v.get("z") is not None else ""
         print(f"  verify {name}: simulated {v['simulated']:.5g}{sim_std} ({v['replicates']} seeds) vs measured "

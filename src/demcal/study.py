@@ -131,9 +131,14 @@ class CalibrationConfig:
     max_failed_fraction: float = 0.5  # more failed runs than this in one batch stop the calibration
     least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 8,
                                                          "tolerance_z": 1.0, "max_runs": 400})
+    optuna: dict = field(default_factory=lambda: {"sampler": "tpe", "seed": 0, "trials": 50, "storage": "",
+                                                  "curve_objective": "rmse", "w1": 300.0, "w2": 10.0,
+                                                  "tolerance_z": 1.0, "max_runs": 2000, "patience": 0,
+                                                  "seed_trials": 0})
 
 
-CALIBRATION_METHODS = ("doe", "least_squares")
+CALIBRATION_METHODS = ("doe", "least_squares", "optuna")
+OPTUNA_SAMPLERS = ("tpe", "cmaes", "gp", "random", "qmc")
 SCREENING_DESIGNS = ("plackett_burman", "full_factorial", "fractional_factorial")
 RSM_DESIGNS = ("box_behnken", "central_composite")
 CCD_FACES = ("face_centred", "inscribed", "circumscribed")
@@ -654,7 +659,7 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         return None
     base = CalibrationConfig()
     ck.keys(table, "calibration", ("method", "targets", "factors", "replicates", "verify_replicates", "workers",
-                                   "screening", "ascent", "rsm", "least_squares", "max_failed_fraction"),
+                                   "screening", "ascent", "rsm", "least_squares", "optuna", "max_failed_fraction"),
             required=("targets",))
     method = ck.choice(table.get("method", "doe"), "calibration.method", CALIBRATION_METHODS) or "doe"
     targets = []
@@ -671,7 +676,8 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         if test not in tests:
             ck.add(at, f"no test named '{test}'" + did_you_mean(test, tests), ", ".join(tests))
             continue
-        scalars = [m for m, v in tests[test].measurements.items() if isinstance(v, ScalarMeasurement)]
+        scalars = [m for m, v in tests[test].measurements.items()
+                   if isinstance(v, ScalarMeasurement) or method == "optuna"]  # optuna also fits whole curves
         if observable not in scalars:
             ck.add(at, f"test '{test}' has no scalar measurement '{observable}'" + did_you_mean(observable, scalars),
                    ", ".join(f"{test}.{m}" for m in scalars) or "add a measurement to the test first")
@@ -701,6 +707,12 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         "step": ("number", Bound(0.01, 1.0)), "trust": ("number", Bound(0.02, 2.0)),
         "max_iterations": ("int", Bound(1.0, 100.0)), "tolerance_z": ("number", Bound(0.0, 10.0, lower_open=True)),
         "max_runs": ("int", Bound(1.0, 1e6))})
+    optuna_cfg = _sub(ck, table, "optuna", base.optuna, {
+        "sampler": ("choice", OPTUNA_SAMPLERS), "seed": ("int", Bound(0.0, 2.0**31)),
+        "trials": ("int", Bound(1.0, 1e6)), "storage": ("string", None),
+        "curve_objective": ("choice", ("rmse", "thesis")), "w1": ("number", Bound(0.0)), "w2": ("number", Bound(0.0)),
+        "tolerance_z": ("number", Bound(0.0, 10.0, lower_open=True)), "max_runs": ("int", Bound(1.0, 1e7)),
+        "patience": ("int", Bound(0.0, 1e6)), "seed_trials": ("int", Bound(0.0, 1e5))})
     ints = {}
     for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
         ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
@@ -709,4 +721,4 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
                        Bound(0.0, 1.0))
     return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
                              ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm,
-                             failed if failed is not None else base.max_failed_fraction, least)
+                             failed if failed is not None else base.max_failed_fraction, least, optuna_cfg)

@@ -100,6 +100,7 @@ class Evaluator:
     workers: int | None = None
     quiet: bool = False
     count: RunCount = field(default_factory=RunCount)
+    limit_failures: bool = True  # stop at the study's max_failed_fraction per batch (Optuna counts trials instead)
 
     def run(self, points: list[tuple[Study, dict[str, float], list[str]]], seeds: list[int],
             label: str) -> list[dict[str, list[RunResult]]]:
@@ -117,8 +118,9 @@ class Evaluator:
         first = points[0][0]
         results = run_many(specs, first.store, first.folder, timeouts, self.workers, label=label, quiet=self.quiet)
         self.count.add(results)
-        limit = first.calibration.max_failed_fraction if first.calibration else 0.5
-        check_failure_limit(results, label, limit)
+        if self.limit_failures:
+            limit = first.calibration.max_failed_fraction if first.calibration else 0.5
+            check_failure_limit(results, label, limit)
         out: list[dict[str, list[RunResult]]] = [{} for _ in points]
         for result, (i, test) in zip(results, where):
             out[i].setdefault(test, []).append(result)

@@ -1,0 +1,127 @@
+"""Optuna calibration: the objectives against hand-computed values, and real-solver runs: a tiny
+calibration reaching its known answer, failed runs as FAIL trials, resume after a SIGKILL."""
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from demcal.calibrate import objectives
+
+from conftest import DROP_STUDY, demcal, write_study
+
+HIDDEN_RESTITUTION_PW = 0.62  # made 0.6148 on this drop test (test_calibrate_real uses the same study)
+
+
+def test_thesis_deviation_by_hand():
+    # measured: peak (2, 4); simulated: peak (3, 5); x range over both 0..4, y range 0..5
+    mx, my = [0, 1, 2, 3, 4], [0, 2, 4, 3, 2]
+    sx, sy = [0, 1.5, 3], [0, 2.5, 5]
+    d = objectives.thesis_deviation(sx, sy, mx, my, weights=(300, 10))
+    assert d["d_scaled"] == pytest.approx(math.hypot(1 / 4, 1 / 5))
+    # the measured curve on the simulated abscissae: 0, 3.0, 3.0 -> errors 0, 0.5, 2
+    assert d["rmse"] == pytest.approx(math.sqrt((0 + 0.25 + 4) / 3))
+    assert d["deviation"] == pytest.approx(300 * d["d_scaled"] + 10 * d["rmse"])
+
+
+def test_curve_rmse_on_the_measured_abscissae_and_scalar_errors():
+    # simulated y = x on 0..2; measured at 0, 1, 2, 3 (3 lies outside the simulated curve: left out)
+    assert objectives.curve_rmse([0, 2], [0, 2], [0, 1, 2, 3], [0, 2, 2, 9]) == pytest.approx(math.sqrt(1 / 3))
+    assert objectives.curve_rmse([0, 1], [0, 1], [5, 6], [0, 0]) == math.inf
+    assert objectives.relative_error(9.0, 10.0) == pytest.approx(0.1)
+    assert objectives.scaled_error(9.0, 10.0, 0.5) == pytest.approx(-2.0)
+
+
+OPTUNA_DROP = "[study]\nname = \"optuna-drop\"\n" + DROP_STUDY.replace("[[tests]]", """[parameters]
+restitution_pw = { low = 0.3, high = 0.8 }
+friction_pw = { low = 0.2, high = 0.8 }
+restitution_pp = 0.5
+friction_pp = 0.5
+
+[[tests]]""") + """timeout_s = 120
+
+[tests.conditions]
+drop_height_mm = 50.0
+
+[tests.measurements]
+restitution_velocity = { value = 0.6148, std = 0.01, n = 10 }
+
+[calibration]
+method = "optuna"
+targets = ["drop.restitution_velocity"]
+verify_replicates = 2
+
+[calibration.optuna]
+OPTIONS
+"""
+
+
+@pytest.mark.solver
+def test_tiny_optuna_calibration_reaches_the_hidden_restitution(tmp_path):
+    study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", "trials = 30\nseed = 3"))
+    summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)
+    assert abs(summary["calibrated"]["restitution_pw"] - HIDDEN_RESTITUTION_PW) < 0.03, summary["calibrated"]
+    assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
+    assert (study / "calibration" / "optuna.db").is_file()
+    assert "within 1 measurement std" in summary["stopped"] or "trials" in summary["stopped"]
+
+
+@pytest.mark.solver
+def test_failed_runs_are_fail_trials_with_their_reason(tmp_path):
+    """A timeout so short that every run fails: every trial is a FAIL trial with the reason, and the
+    calibration ends with a clear message instead of a traceback."""
+    import optuna
+    text = OPTUNA_DROP.replace("OPTIONS", "trials = 4\nseed = 1").replace("timeout_s = 120", "timeout_s = 0.01")
+    study = write_study(tmp_path / "drop", text.replace("verify_replicates = 2", "verify_replicates = 2\n"
+                                                         "max_failed_fraction = 1.0"))
+    result = demcal("calibrate", str(study), "--quiet")
+    assert result.returncode == 2 and "every Optuna trial failed" in result.stderr, result.stderr
+    stored = optuna.load_study(study_name="optuna-drop-base",
+                               storage=f"sqlite:///{study / 'calibration' / 'optuna.db'}")
+    assert len(stored.trials) == 4
+    assert all(t.state.name == "FAIL" and "timeout" in t.user_attrs["failure"] for t in stored.trials)
+
+
+@pytest.mark.solver
+def test_a_killed_optuna_calibration_resumes_from_its_storage(tmp_path):
+    import optuna
+    study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", "trials = 24\nseed = 2\n"
+                                                                "tolerance_z = 0.001"))
+    db = study / "calibration" / "optuna.db"
+    process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "calibrate", str(study), "--quiet", "--workers", "1"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    completed = 0
+    while time.monotonic() < deadline and completed < 6:
+        time.sleep(0.2)
+        if db.is_file():
+            try:
+                completed = sum(1 for t in optuna.load_study(study_name="optuna-drop-base",
+                                                             storage=f"sqlite:///{db}").trials
+                                if t.state.name == "COMPLETE")
+            except Exception:  # the study is being created
+                completed = 0
+    assert process.poll() is None, process.stderr.read().decode()
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    before = {t.number: t.state.name for t in optuna.load_study(study_name="optuna-drop-base",
+                                                                storage=f"sqlite:///{db}").trials}
+    assert 6 <= sum(1 for s in before.values() if s == "COMPLETE") < 24
+
+    summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)
+    after = optuna.load_study(study_name="optuna-drop-base", storage=f"sqlite:///{db}").trials
+    assert len([t for t in after if t.state.name in ("COMPLETE", "FAIL")]) == 24
+    for number, state in before.items():  # the trials completed before the kill are kept as they were
+        if state == "COMPLETE":
+            assert after[number].state.name == "COMPLETE"
+    interrupted = [n for n, s in before.items() if s == "RUNNING"]
+    assert all(after[n].state.name == "FAIL" for n in interrupted)
+    values = [t.params["restitution_pw"] for t in after if t.state.name == "COMPLETE"]
+    assert len(values) == len(set(values)), "a point was tried twice (the resumed sampler repeated itself)"
+    assert summary["runs"]["trials"]["started"] <= 24 - sum(1 for s in before.values() if s == "COMPLETE")
+    assert np.isfinite(summary["objective"])
