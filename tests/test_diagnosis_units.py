@@ -167,3 +167,22 @@ def test_study_file_checks_for_the_new_fields(tmp_path):
     assert result.returncode == 2
     assert "parameters.friction_pp.start" in result.stderr and "calibration.method" in result.stderr
     assert "did you mean 'least_squares'" in result.stderr
+
+
+def test_parameter_uncertainty_and_identifiability_from_sensitivities():
+    from demcal.calibrate.designs import Factor
+    from demcal.calibrate.uncertainty import analyse
+
+    def sens(columns):
+        items = [Element("t", f"o{i}", 0.0, 1.0, "1") for i in range(len(columns[0]))]
+        unknowns = [Unknown(n, 0.0, -1.0, 1.0, 0.2, factor=Factor(n, 0.0, 2.0)) for n in ("a", "b")]
+        jac = np.array(columns, float).T
+        return Sensitivity(items, unknowns, {}, np.zeros(len(items)), np.zeros(len(items)), np.ones(len(items)),
+                           jac, np.zeros(jac.shape), [])
+    # a moves o0 by 4 z per coded unit: coded std 1/4, actual std 0.25 * (2 - 0) / 2; b moves nothing
+    got = analyse(sens([[4.0, 0.0], [0.0, 0.0]]), {"a": 1.0, "b": 1.0})["parameters"]
+    assert got["a"]["identified"] and got["a"]["std"] == pytest.approx(0.25)
+    assert not got["b"]["identified"] and math.isinf(got["b"]["std"])
+    # two parameters that move the only observable the same way: neither is identified
+    got = analyse(sens([[2.0, 1.0], [2.0, 1.0]]), {"a": 1.0, "b": 1.0})["parameters"]
+    assert not got["a"]["identified"] and not got["b"]["identified"]

@@ -125,3 +125,32 @@ def test_a_killed_optuna_calibration_resumes_from_its_storage(tmp_path):
     assert len(values) == len(set(values)), "a point was tried twice (the resumed sampler repeated itself)"
     assert summary["runs"]["trials"]["started"] <= 24 - sum(1 for s in before.values() if s == "COMPLETE")
     assert np.isfinite(summary["objective"])
+
+
+def test_surrogate_recovers_a_known_smooth_functions_optimum():
+    """Train on 40 Latin-hypercube samples of a smooth two-output function; the search over the
+    network must find the input that produces the target outputs (known: x* = (0.3, -0.5))."""
+    from scipy.stats import qmc
+    from demcal.calibrate.surrogate import fit_network, search
+
+    def f(x):
+        return np.column_stack([x[:, 0] ** 2 + 0.5 * x[:, 1], np.sin(1.5 * x[:, 0]) - x[:, 1]])
+    X = qmc.scale(qmc.LatinHypercube(2, seed=4).random(40), [-1, -1], [1, 1])
+    fit = fit_network(X, f(X), seed=0)
+    assert min(fit["r_test"]) > 0.99 and fit["hidden_size"] in range(3, 13)
+    x_true = np.array([[0.3, -0.5]])
+    x_star, cost = search(fit["model"], f(x_true)[0], np.array([0.01, 0.01]), 2, seed=0)
+    assert np.allclose(x_star, x_true[0], atol=0.05), x_star
+
+
+SURROGATE_DROP = OPTUNA_DROP.replace('method = "optuna"', 'method = "surrogate"').replace(
+    "[calibration.optuna]\nOPTIONS", "[calibration.surrogate]\nsamples = 16\niterations = 3")
+
+
+@pytest.mark.solver
+def test_tiny_surrogate_calibration_reaches_the_hidden_restitution(tmp_path):
+    study = write_study(tmp_path / "drop", SURROGATE_DROP)
+    summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)
+    assert abs(summary["calibrated"]["restitution_pw"] - HIDDEN_RESTITUTION_PW) < 0.03, summary
+    assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
+    assert summary["r_test"]["drop.restitution_velocity"] > 0.9

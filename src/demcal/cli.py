@@ -114,11 +114,13 @@ def cmd_run(args) -> int:
 def cmd_calibrate(args) -> int:
     from .calibrate.least_squares import LeastSquaresCalibration
     from .calibrate.optuna_search import OptunaCalibration
+    from .calibrate.surrogate import SurrogateCalibration
     from .calibrate.workflow import Calibration
     from .study import load
     methods = {"doe": (Calibration, print_doe_summary),  # [calibration] method -> engine, summary printer
                "least_squares": (LeastSquaresCalibration, print_least_squares_summary),
-               "optuna": (OptunaCalibration, print_optuna_summary)}
+               "optuna": (OptunaCalibration, print_optuna_summary),
+               "surrogate": (SurrogateCalibration, print_surrogate_summary)}
     study = load(args.study)
     if study.calibration is None:
         raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
@@ -166,6 +168,17 @@ def print_optuna_summary(summary: dict) -> None:
     print(f"calibration of {summary['study']} (optuna, {summary['sampler']}): targets {', '.join(summary['targets'])}")
     print(f"  {summary['trials']} trial(s), {summary['failed_trials']} failed; stopped: {summary['stopped']}; best trial "
           f"{summary['best_trial']} (objective {summary['objective']:.4g}); storage {summary['storage']}")
+    for name, value in summary["calibrated"].items():
+        print(f"    {name:32s} {value:12.5g}")
+    _print_verification_and_runs(summary)
+
+
+def print_surrogate_summary(summary: dict) -> None:
+    print(f"calibration of {summary['study']} (surrogate, {summary['design']} design): targets "
+          f"{', '.join(summary['targets'])}")
+    print(f"  {summary['rounds']} round(s); stopped: {summary['stopped']}; network hidden size {summary['hidden_size']}; "
+          "R train/test " + ", ".join(f"{n} {summary['r_train'][n]:.3f}/{summary['r_test'][n]:.3f}"
+                                     for n in summary["r_train"]))
     for name, value in summary["calibrated"].items():
         print(f"    {name:32s} {value:12.5g}")
     _print_verification_and_runs(summary)
@@ -260,6 +273,26 @@ def cmd_diagnose(args) -> int:
 def _print_diagnosis_footer(result: dict, study) -> None:
     r = result["runs"]
     print(f"  runs: {r['runs']} ({r['started']} started now); tables: {study.outputs / 'diagnosis'}")
+
+
+def cmd_uncertainty(args) -> int:
+    from .calibrate.uncertainty import parameter_uncertainty
+    from .study import load
+    study = load(args.study)
+    result = parameter_uncertainty(study, args.replicates, args.workers, args.quiet)
+    if args.json:
+        print(json.dumps(result, default=float))
+        return EXIT_OK
+    print(f"parameter uncertainty of {study.name} (at {result['parameters_from']})")
+    names = list(result["parameters"])
+    for name, p in result["parameters"].items():
+        print(f"  {name:32s} {p['value']:12.5g} ± {p['std']:.3g}" + ("" if p["identified"] else
+                                                                   f"   NOT identified: {p['why']}"))
+    if len(names) > 1:
+        print("  correlation: " + "; ".join(f"{a}/{b} {result['correlation'][a][b]:+.2f}"
+                                            for i, a in enumerate(names) for b in names[i + 1:]))
+    print(f"  runs: {result['runs']['runs']} ({result['runs']['started']} started now)")
+    return EXIT_OK
 
 
 def _study_folder(args) -> Path:
@@ -505,7 +538,7 @@ def cmd_effects(args) -> int:
     return EXIT_OK
 
 
-RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder")
+RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder", "uncertainty")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -560,7 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
              cmd_compare),
             ("diagnose", "rank the effects missing from the model by how much of the misfit each would explain",
              cmd_diagnose),
-            ("ladder", "every model version with its errors, AIC/BIC and solver runs", cmd_ladder)):
+            ("ladder", "every model version with its errors, AIC/BIC and solver runs", cmd_ladder),
+            ("uncertainty", "std and correlation of the calibrated parameters; flags those the data cannot identify",
+             cmd_uncertainty)):
         p = study_command(name, help_, func)
         p.add_argument("--replicates", type=int, default=3, help="seeds per test (default 3; at least 2)")
         p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")

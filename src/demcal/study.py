@@ -135,9 +135,11 @@ class CalibrationConfig:
                                                   "curve_objective": "rmse", "w1": 300.0, "w2": 10.0,
                                                   "tolerance_z": 1.0, "max_runs": 2000, "patience": 0,
                                                   "seed_trials": 0})
+    surrogate: dict = field(default_factory=lambda: {"design": "latin_hypercube", "samples": 30, "centre": 3,
+                                                     "seed": 0, "iterations": 3, "tolerance_z": 1.0})
 
 
-CALIBRATION_METHODS = ("doe", "least_squares", "optuna")
+CALIBRATION_METHODS = ("doe", "least_squares", "optuna", "surrogate")
 OPTUNA_SAMPLERS = ("tpe", "cmaes", "gp", "random", "qmc")
 SCREENING_DESIGNS = ("plackett_burman", "full_factorial", "fractional_factorial")
 RSM_DESIGNS = ("box_behnken", "central_composite")
@@ -659,7 +661,8 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         return None
     base = CalibrationConfig()
     ck.keys(table, "calibration", ("method", "targets", "factors", "replicates", "verify_replicates", "workers",
-                                   "screening", "ascent", "rsm", "least_squares", "optuna", "max_failed_fraction"),
+                                   "screening", "ascent", "rsm", "least_squares", "optuna", "surrogate",
+                                   "max_failed_fraction"),
             required=("targets",))
     method = ck.choice(table.get("method", "doe"), "calibration.method", CALIBRATION_METHODS) or "doe"
     targets = []
@@ -713,6 +716,10 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         "curve_objective": ("choice", ("rmse", "thesis")), "w1": ("number", Bound(0.0)), "w2": ("number", Bound(0.0)),
         "tolerance_z": ("number", Bound(0.0, 10.0, lower_open=True)), "max_runs": ("int", Bound(1.0, 1e7)),
         "patience": ("int", Bound(0.0, 1e6)), "seed_trials": ("int", Bound(0.0, 1e5))})
+    surrogate_cfg = _sub(ck, table, "surrogate", base.surrogate, {
+        "design": ("choice", ("latin_hypercube", "sobol", "central_composite", "store")),
+        "samples": ("int", Bound(4.0, 1e5)), "centre": ("int", Bound(0.0, 50.0)), "seed": ("int", Bound(0.0, 2.0**31)),
+        "iterations": ("int", Bound(1.0, 100.0)), "tolerance_z": ("number", Bound(0.0, 10.0, lower_open=True))})
     ints = {}
     for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
         ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
@@ -721,4 +728,5 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
                        Bound(0.0, 1.0))
     return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
                              ints["verify_replicates"] or 1, ints["workers"] or 0, screening, ascent, rsm,
-                             failed if failed is not None else base.max_failed_fraction, least, optuna_cfg)
+                             failed if failed is not None else base.max_failed_fraction, least, optuna_cfg,
+                             surrogate_cfg)

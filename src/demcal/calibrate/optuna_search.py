@@ -73,9 +73,12 @@ class OptunaCalibration:
                 return {}, {}
             if isinstance(m, ScalarMeasurement):
                 value = float(np.mean(got))
+                sim_std = float(np.std(got, ddof=1)) if len(got) > 1 else 0.0  # replicate seeds: measured scatter
                 raw[name] = value
                 raw[f"{name}.relative_error"] = objectives.relative_error(value, m.value)
-                scaled[name] = objectives.scaled_error(value, m.value, m.std if m.std > 0 else abs(m.value) * 0.01)
+                raw[f"{name}.simulation_std"] = sim_std
+                std = math.hypot(m.std, sim_std) or abs(m.value) * 0.01
+                scaled[name] = objectives.scaled_error(value, m.value, std)
             elif isinstance(m, CurveMeasurement):
                 per_seed = []
                 for curve in got:
