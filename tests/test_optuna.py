@@ -154,3 +154,13 @@ def test_tiny_surrogate_calibration_reaches_the_hidden_restitution(tmp_path):
     assert abs(summary["calibrated"]["restitution_pw"] - HIDDEN_RESTITUTION_PW) < 0.03, summary
     assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
     assert summary["r_test"]["drop.restitution_velocity"] > 0.9
+
+
+def test_a_sampler_whose_package_is_missing_is_refused_before_any_run(tmp_path):
+    import importlib.util
+    if importlib.util.find_spec("torch") is not None:
+        pytest.skip("torch is installed here: the gp sampler is available")  # not the case on CI machines
+    study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", 'sampler = "gp"'))
+    result = demcal("calibrate", str(study), "--quiet")
+    assert result.returncode == 2 and "needs the package 'torch'" in result.stderr
+    assert not (study / "runs").exists()

@@ -34,6 +34,11 @@ def _sampler(name: str, seed: int):
                 "gp": lambda: optuna.samplers.GPSampler(seed=seed),
                 "random": lambda: optuna.samplers.RandomSampler(seed=seed),
                 "qmc": lambda: optuna.samplers.QMCSampler(seed=seed, scramble=True)}
+    import importlib.util
+    needs = {"gp": "torch", "cmaes": "cmaes"}.get(name)
+    if needs and importlib.util.find_spec(needs) is None:  # Optuna imports these only when it first samples
+        raise StudyInvalid([Problem("calibration.optuna", "sampler", f"sampler '{name}' needs the package "
+                                    f"'{needs}', which is not installed (nothing was run)", f"pip install {needs}")])
     try:
         return samplers[name]()
     except ImportError as exc:  # cmaes / torch are optional dependencies of Optuna

@@ -99,6 +99,7 @@ class SurrogateCalibration:
         s = self.study.parameters
         self.factors = [designs.Factor(n, s[n].low, s[n].high, s[n].log) for n in self.config.factors]
         self.tests = sorted({e.test for e in self.items})
+        self._variances: dict[str, list[float]] = {}
 
     def _actual(self, coded_row) -> dict[str, float]:
         return {f.name: float(f.to_actual(c)) for f, c in zip(self.factors, coded_row)}
@@ -112,6 +113,17 @@ class SurrogateCalibration:
             values = values_by_element(runs, self.items)
             out.append([float(np.nanmean(values[e.name])) if np.isfinite(values[e.name]).any() else np.nan
                         for e in self.items])
+            for e in self.items:  # replicate seeds: the simulation scatter, pooled over the design
+                if np.isfinite(values[e.name]).sum() > 1:
+                    self._variances.setdefault(e.name, []).append(float(np.nanvar(values[e.name], ddof=1)))
+        return np.array(out)
+
+    def _sigma(self) -> np.ndarray:
+        """sqrt(std_meas^2 + std_sim^2): the measurement's std and the pooled seed scatter (if replicates > 1)."""
+        out = []
+        for e in self.items:
+            sim = math.sqrt(np.mean(self._variances[e.name])) if self._variances.get(e.name) else 0.0
+            out.append(math.hypot(e.measured_std, sim) or 0.01 * abs(e.measured))
         return np.array(out)
 
     def _design(self) -> np.ndarray:
@@ -146,7 +158,7 @@ class SurrogateCalibration:
         X = self._design()
         Y = self._evaluate(X, seeds, "surrogate design")
         measured = np.array([e.measured for e in self.items])
-        std = np.array([e.measured_std if e.measured_std > 0 else 0.01 * abs(e.measured) for e in self.items])
+        std = self._sigma()
         rounds, stop, best = [], None, None
         for round_ in range(1, self.cfg["iterations"] + 1):
             ok = np.all(np.isfinite(Y), axis=1)
@@ -190,6 +202,7 @@ class SurrogateCalibration:
                    "rounds": len(rounds), "stopped": stop, "hidden_size": fit["hidden_size"],
                    "r_train": dict(zip([e.name for e in self.items], fit["r_train"])),
                    "r_test": dict(zip([e.name for e in self.items], fit["r_test"])),
+                   "scale": dict(zip([e.name for e in self.items], map(float, std))),
                    "parameters": values, "calibrated": calibrated, "verification": verification,
                    "runs": {"all": vars(self.evaluator.count)}, "notes": self.notes}
         write_json(self.out, "summary", summary)
