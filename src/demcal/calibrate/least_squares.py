@@ -15,30 +15,25 @@ from the previous calibration and the diagnosis's predicted values); the DoE cha
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements
 from ..diagnosis.sensitivity import calibrated_unknown, linear_fit, measure
-from ..study import Study
+from .method import CalibrationMethod
 from .tables import write_json, write_table
 
 MIN_TRUST = 0.02
 
 
 @dataclass
-class LeastSquaresCalibration:
-    study: Study
-    workers: int | None = None
-    quiet: bool = False
-    notes: list[str] = field(default_factory=list)
+class LeastSquaresCalibration(CalibrationMethod):
+    config_key = "least_squares"
 
     def __post_init__(self):
-        self.config = self.study.calibration
-        self.cfg = self.config.least_squares
-        self.out = self.study.outputs / "calibration"
+        super().__post_init__()
         self.items: list[Element] = elements(self.study, list(self.config.targets))
         self.evaluator = Evaluator(self.workers, self.quiet)
 

@@ -15,15 +15,16 @@ Objective: see objectives.py. Stops when every target is within `tolerance_z` me
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from ..diagnosis.elements import Evaluator, comparison_seeds
 from ..errors import Problem, StudyInvalid
-from ..study import CurveMeasurement, ScalarMeasurement, Study
+from ..study import CurveMeasurement, ScalarMeasurement
 from . import objectives
+from .method import CalibrationMethod
 from .tables import write_json, write_table
 
 
@@ -54,16 +55,11 @@ def _storage(url: str):
 
 
 @dataclass
-class OptunaCalibration:
-    study: Study
-    workers: int | None = None
-    quiet: bool = False
-    notes: list[str] = field(default_factory=list)
+class OptunaCalibration(CalibrationMethod):
+    config_key = "optuna"
 
     def __post_init__(self):
-        self.config = self.study.calibration
-        self.cfg = self.config.optuna
-        self.out = self.study.outputs / "calibration"
+        super().__post_init__()
         self.evaluator = Evaluator(self.workers, self.quiet, limit_failures=False)  # failed trials are FAIL trials
         self.targets = [(t, o, self.study.tests[t].measurements[o]) for t, o in self.config.targets]
 

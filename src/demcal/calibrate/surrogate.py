@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements, values_by_element
 from ..errors import Problem, StudyInvalid
-from ..study import Study
 from . import designs
+from .method import CalibrationMethod
 from .tables import write_json, write_table
 
 CV_FOLDS = 5
@@ -84,16 +84,11 @@ def search(model, measured: np.ndarray, std: np.ndarray, n_inputs: int, seed: in
 
 
 @dataclass
-class SurrogateCalibration:
-    study: Study
-    workers: int | None = None
-    quiet: bool = False
-    notes: list[str] = field(default_factory=list)
+class SurrogateCalibration(CalibrationMethod):
+    config_key = "surrogate"
 
     def __post_init__(self):
-        self.config = self.study.calibration
-        self.cfg = self.config.surrogate
-        self.out = self.study.outputs / "calibration"
+        super().__post_init__()
         self.evaluator = Evaluator(self.workers, self.quiet)
         self.items: list[Element] = elements(self.study, list(self.config.targets))
         s = self.study.parameters
