@@ -156,11 +156,23 @@ def test_tiny_surrogate_calibration_reaches_the_hidden_restitution(tmp_path):
     assert summary["r_test"]["drop.restitution_velocity"] > 0.9
 
 
-def test_a_sampler_whose_package_is_missing_is_refused_before_any_run(tmp_path):
+def test_a_sampler_whose_package_is_missing_is_refused_before_any_run(monkeypatch, tmp_path):
+    """Optuna imports torch (gp) and cmaes only when it first samples, i.e. after solver runs would have
+    started: demcal checks for them when it makes the sampler, before any trial."""
     import importlib.util
-    if importlib.util.find_spec("torch") is not None:
-        pytest.skip("torch is installed here: the gp sampler is available")  # not the case on CI machines
+    from demcal.calibrate import optuna_search
+    from demcal.errors import StudyInvalid
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name in ("torch", "cmaes")
+                        else real(name, *a))
+    for sampler, package in (("gp", "torch"), ("cmaes", "cmaes")):
+        with pytest.raises(StudyInvalid) as info:
+            optuna_search._sampler(sampler, 0)
+        assert f"needs the package '{package}'" in str(info.value.problems[0])
+    assert optuna_search._sampler("tpe", 0) is not None
+    from demcal.study import load
     study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", 'sampler = "gp"'))
-    result = demcal("calibrate", str(study), "--quiet")
-    assert result.returncode == 2 and "needs the package 'torch'" in result.stderr
-    assert not (study / "runs").exists()
+    with pytest.raises(StudyInvalid) as info:
+        optuna_search.OptunaCalibration(load(study), quiet=True).run()
+    assert "needs the package 'torch'" in str(info.value.problems[0])
+    assert not (study / "runs").exists()  # nothing ran

@@ -21,10 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+from ..errors import DemcalError
 from .handlers import HANDLERS, MAX_CORRECTIONS
 from .runner import execute, kill_all_running
 from .spec import RunSpec
 from .store import RunResult, Store
+
+
+CONNECT_TIMEOUT_S = 10
 
 
 @dataclass(frozen=True)
@@ -99,7 +103,11 @@ class DaskExecutor(Executor):
         from distributed import Client, LocalCluster
         self.cluster = None
         if scheduler:
-            self.client = Client(scheduler)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError, ValueError) as exc:  # no traceback for a mistyped address
+                raise DemcalError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler there "
+                                  f"({exc.__class__.__name__}: {exc}); nothing was run") from None
         else:
             self.cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                                         processes=True, host="127.0.0.1", dashboard_address=None)
