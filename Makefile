@@ -1,5 +1,5 @@
 # demcal: everything a fresh machine needs, then the job.
-#   make demo   run an example calibration study end to end (drop test + bending, both solvers)
+#   make demo   run a paper example study end to end in quick mode (mussel-shell bending, YADE) and its report
 #   make test   run the whole test suite (real solvers, tiny specimens)
 PYTHON ?= python3
 VENV   ?= .venv
@@ -22,12 +22,15 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[test]'
 	@touch $@
 
+DEMO ?= studies/mussel-shell/quick
+
 demo: setup
-	$(DEMCAL) validate studies/chain-demo
-	$(DEMCAL) calibrate studies/chain-demo
+	$(DEMCAL) validate $(DEMO)
+	$(DEMCAL) calibrate $(DEMO)
+	$(DEMCAL) report $(DEMO)
 
 test: setup
 	$(BIN)/pytest -n $(WORKERS) --durations=15
 
 clean:
-	rm -rf $(VENV) studies/*/runs studies/*/rendered
+	rm -rf $(VENV) studies/*/runs studies/*/rendered studies/*/*/runs studies/*/*/report

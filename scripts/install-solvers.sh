@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Install what demcal needs from Debian when it is missing: LIGGGHTS, YADE, and Python's venv module.
+# Install what demcal needs from Debian when it is missing: LIGGGHTS, YADE, Python's venv module, Mesa's
+# EGL (off-screen 3-D renders in reports) and Chromium (the test suite looks at the report page with it).
 # As root it installs; otherwise it stops and prints the exact command to run.
 set -euo pipefail
 
@@ -8,6 +9,8 @@ command -v liggghts >/dev/null 2>&1 || need+=(liggghts)
 ls /usr/lib/*/yade-double/py/yade/__init__.py >/dev/null 2>&1 || need+=(yade)
 command -v stdbuf >/dev/null 2>&1 || need+=(coreutils)
 "${PYTHON:-python3}" -c "import ensurepip, venv" >/dev/null 2>&1 || need+=(python3-venv)
+ldconfig -p | grep -q libEGL_mesa.so.0 || need+=(libegl1 libegl-mesa0 libgl1-mesa-dri)
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
 
 if [ ${#need[@]} -eq 0 ]; then
     exit 0

@@ -89,6 +89,15 @@ def test_hidden_rolling_resistance_is_found_added_and_the_error_falls(tmp_path):
     assert ladder["versions"][1]["calibrated_parameters"] == 4
     print(f"z before {z_before}; ranking {ranked}; z after {z_after}; error ratio {ratio:.1f}")
 
+    # the report shows the diagnosis of v1 and the ladder, and both versions' z-scores; all from the store
+    from browser import look_at
+    report = run_json("report", str(study))
+    assert report["solver_runs"] == 0
+    assert {"zscores", "parity", "diagnosis_candidates", "ladder", "render_heap_v2"} <= set(report["figures"])
+    assert {"ladder", "diagnosis_candidates", "comparison_v1", "comparison_v2"} <= set(report["tables"])
+    seen = look_at(study / "report" / "report.html", tmp_path / "report-diagnosis.png", height_px=6000)
+    assert seen["loaded"] == seen["total"] == len(report["figures"]), seen
+
 
 def test_nothing_missing_when_the_baseline_made_the_measurements(tmp_path):
     study = make_study(tmp_path, "baseline", None, BASE, noise_seed=3)

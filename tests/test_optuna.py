@@ -69,6 +69,12 @@ def test_tiny_optuna_calibration_reaches_the_hidden_restitution(tmp_path):
     assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
     assert (study / "calibration" / "optuna.db").is_file()
     assert "within 1 measurement std" in summary["stopped"] or "trials" in summary["stopped"]
+    from browser import look_at
+    report = __import__("json").loads(demcal("report", str(study), "--json", "--quiet", check=True).stdout)
+    assert {"optuna_history", "optuna_parallel", "optuna_importance", "parity"} <= set(report["figures"]), report
+    assert "best_trials" in report["tables"]
+    seen = look_at(study / "report" / "report.html", tmp_path / "report-optuna.png", height_px=5000)
+    assert seen["loaded"] == seen["total"] == len(report["figures"]), seen
 
 
 @pytest.mark.solver

@@ -582,3 +582,15 @@ def test_batch_refuses_a_bad_table_and_runs_nothing(tmp_path):
     assert "restitution_pww: not a parameter" in result.stderr and "did you mean 'restitution_pw'" in result.stderr
     assert "line 2, friction_pw" in result.stderr
     assert not (folder / "runs").exists()
+
+
+def test_yade_bonds_in_parallel_with_the_contacts_stiffen_the_beam_and_keep_its_contacts(bending_study):
+    """bond_contacts = "parallel" (EDEM, PFC): the contact springs stay beside the bonds, so the strip is
+    stiffer than with the bond springs alone; with a stiffer contact modulus it is stiffer still."""
+    replace = run(bending_study, "bending", {"bond_normal_strength_Pa": 1.0e7})
+    parallel = run(bending_study, "bending", {"bond_normal_strength_Pa": 1.0e7}, conditions={"bond_contacts": "parallel"})
+    assert replace.ok and parallel.ok, (replace.failure, parallel.failure)
+    k_replace, k_parallel = (r.responses["elastic_slope_N_mm"] for r in (replace, parallel))
+    print(f"bending slope: bonds replace contacts {k_replace:.3g} N/mm, in parallel {k_parallel:.3g} N/mm")
+    assert k_parallel > 1.3 * k_replace
+    assert 0.9 < parallel.responses["quasi_static_ratio"] < 1.11

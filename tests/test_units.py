@@ -125,3 +125,37 @@ def test_sieve_classes_keep_the_mass_fractions():
     assert sum(c["number_fraction"] for c in classes) == pytest.approx(1.0)
     magnified = sieve_classes({"sizes_mm": [1.0, 2.0], "passing_percent": [0.0, 100.0], "scale": 4.0})
     assert magnified[0]["radius_m"] == pytest.approx(math.sqrt(2.0) * 4e-3 / 2)
+
+
+def test_a_designs_repeated_centre_points_are_run_with_new_seeds(monkeypatch, repose_study):
+    """Centre replicates estimate the pure error only if they are real replicates: the k-th repeat of a
+    point gets seeds shifted by k x replicates (the runner is replaced: this checks the specs it gets)."""
+    from demcal.calibrate import workflow
+    text = (repose_study / "study.toml").read_text() + '\n[calibration]\ntargets = ["repose.angle_of_repose_deg"]\n'
+    (repose_study / "study.toml").write_text(text)
+    seen = []
+
+    def fake_run_many(specs, store, folder, timeouts, workers, label, quiet):
+        seen.extend(specs)
+        return [RunResult(f"k{i}", s, "v", {"angle_of_repose_deg": 20.0 + s.seed}) for i, s in enumerate(specs)]
+    monkeypatch.setattr(workflow, "run_many", fake_run_many)
+    cal = workflow.Calibration(load(repose_study), quiet=True)
+    frame = cal.evaluate("rsm", [{"friction_pp": 0.5}, {"friction_pp": 0.5}, {"friction_pp": 0.7}, {"friction_pp": 0.5}],
+                         [1, 2])
+    assert [s.seed for s in seen] == [1, 2, 3, 4, 1, 2, 5, 6]
+    assert list(frame["repose.angle_of_repose_deg"]) == [21.5, 23.5, 21.5, 25.5]
+
+
+def test_an_empty_claim_left_by_a_killed_writer_is_taken_over(tmp_path):
+    """A claim is written whole (private file + hard link); an empty one from an older demcal, killed
+    between creating and writing it, is stale once older than any write takes."""
+    import os
+    import time
+    store = Store(tmp_path / "runs")
+    store.root.mkdir()
+    stale = store.root / "k1.claim"
+    stale.write_text("")
+    os.utime(stale, (time.time() - 3600, time.time() - 3600))
+    with store.claim("k1", timeout_s=1.0) as claim:
+        assert claim.held and stale.read_text().split()[1] == str(os.getpid())
+    assert not stale.exists() and not list(store.root.iterdir())  # no private file left behind

@@ -229,3 +229,16 @@ def test_sieve_table_needs_the_effect_and_a_valid_table(tmp_path):
     short = with_sieve.replace("100.0]", "90.0]").replace(
         'effects = ["rolling_resistance"]', 'effects = ["rolling_resistance", "size_distribution"]')
     assert_field(problems_for(tmp_path / "c", short), "material.sieve.passing_percent", "100 %")
+
+
+def test_a_second_study_file_shares_the_store_and_keeps_its_outputs_apart(repose_study):
+    """STUDY/surrogate.toml: a second calibration on the same runs; its outputs go to STUDY/surrogate/."""
+    (repose_study / "surrogate.toml").write_text((repose_study / "study.toml").read_text())
+    main, second = load(repose_study), load(repose_study / "surrogate.toml")
+    assert second.store.root == main.store.root
+    assert second.outputs == repose_study / "surrogate" and main.outputs == repose_study
+    assert second.file == repose_study / "surrogate.toml" and main.file == repose_study / "study.toml"
+    (repose_study / "surrogate.toml").write_text("[model]\ncontact_law = 'nope'\n")
+    with pytest.raises(StudyInvalid) as err:
+        load(repose_study / "surrogate.toml")
+    assert "surrogate.toml" in str(err.value)

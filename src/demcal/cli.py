@@ -125,8 +125,13 @@ def cmd_calibrate(args) -> int:
     if study.calibration is None:
         raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                     "targets = [\"test.observable\"], see README")])
+    from .calibrate.anova import ModelError
     method, printer = methods[study.calibration.method]
-    summary = method(study, workers=args.workers, quiet=args.quiet).run(until=args.stage)
+    try:
+        summary = method(study, workers=args.workers, quiet=args.quiet).run(until=args.stage)
+    except ModelError as exc:  # the runs are kept in the store: a larger design reuses them
+        print(f"error: {study.file}: calibration: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     if args.json:
         print(json.dumps(summary, default=float))
         return EXIT_OK
@@ -205,6 +210,22 @@ def _print_verification_and_runs(summary: dict) -> None:
 
 def _fmt(v: float) -> str:
     return f"{v:.4g}" if v == v else "nan"
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+    from .study import load
+    study = load(args.study)
+    result = write_report(study, runs=not args.no_runs, workers=args.workers, quiet=args.quiet)
+    if args.json:
+        print(json.dumps(result))
+        return EXIT_OK
+    folder = Path(result["report"]).parent
+    print(f"report {study.name}: {len(result['figures'])} figures, {len(result['tables'])} tables "
+          f"(CSV + Markdown), {len(result['vtk'])} VTK files; {result['solver_runs']} solver runs started")
+    print(f"  open {result['report']}  (self-contained: opens offline)")
+    print(f"  figures and tables in {folder}/")
+    return EXIT_OK
 
 
 def cmd_compare(args) -> int:
@@ -538,7 +559,7 @@ def cmd_effects(args) -> int:
     return EXIT_OK
 
 
-RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder", "uncertainty")
+RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder", "uncertainty", "report")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -604,6 +625,13 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "diagnose":
             p.add_argument("--candidates", help="comma-separated effects to try (default: every effect the "
                                                 "study's tests can run)")
+    p = study_command("report", "write a self-contained HTML report (figures, tables, 3-D renders, VTK) of "
+                                "whatever the study has done", cmd_report)
+    p.add_argument("--no-runs", action="store_true",
+                   help="only what is on disk: no comparison runs (a version without one is shown without curves)")
+    p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
+    p.add_argument("--json", action="store_true", help="print the written files as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = study_command("add-effect", "switch an effect on as a new model version (the previous one is kept)",
                       cmd_add_effect)
     p.add_argument("effect", metavar="EFFECT", help="see `demcal effects`")

@@ -159,6 +159,7 @@ class Study:
     calibration: CalibrationConfig | None = None
     notes: list[str] = field(default_factory=list)
     output_dir: Path | None = None  # where calibration/ and diagnosis/ live (an archived version: versions/vN)
+    source: Path | None = None  # the study file when it is not STUDY/study.toml (a second file sharing the store)
     _digests: dict = field(default_factory=dict, repr=False)  # per solver: templates are read once per load
 
     def template_digest(self, solver: str) -> str:
@@ -168,7 +169,7 @@ class Study:
 
     @property
     def file(self) -> Path:
-        return self.folder / STUDY_FILE
+        return self.source or self.folder / STUDY_FILE
 
     @property
     def outputs(self) -> Path:
@@ -573,10 +574,15 @@ def _parameters(ck: _Checker, data: Any, model: Model | None) -> dict[str, Param
 
 def load(path: str | Path, folder: Path | None = None, output_dir: Path | None = None) -> Study:
     """Load and validate a study folder (or its study.toml). Raises StudyInvalid listing every problem.
-    `folder` overrides the study folder (data files, store) for an archived version's study.toml."""
+    `folder` overrides the study folder (data files, store) for an archived version's study.toml.
+    A study file with another name (STUDY/surrogate.toml) shares the folder's data and run store and keeps
+    its outputs in STUDY/<its name>/ (a second calibration method on the same runs)."""
     path = Path(path)
     file = path if path.suffix == ".toml" else path / STUDY_FILE
     folder = folder or (path.parent if path.suffix == ".toml" else path)
+    source = None
+    if file.name != STUDY_FILE and output_dir is None:
+        source, output_dir = file, folder / file.stem
     ck = _Checker(file, folder)
     try:
         data = tomllib.loads(file.read_text())
@@ -603,7 +609,7 @@ def load(path: str | Path, folder: Path | None = None, output_dir: Path | None =
     if ck.problems:
         raise StudyInvalid(ck.problems)
     study = Study(folder, name, description, material, wall, model, parameters, tests, calibration,
-                  output_dir=output_dir)
+                  output_dir=output_dir, source=source)
     _dry_render(study, ck)
     if ck.problems:
         raise StudyInvalid(ck.problems)

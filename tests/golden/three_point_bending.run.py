@@ -23,6 +23,11 @@ def intact_bonds():
     return sum(1 for i in O.interactions if i.isReal and getattr(i.phys, "cohesionBroken", True) is False)
 
 
+def bonded_pairs():
+    """(id1, id2) of every intact bond: the final-state picture marks the particles that lost one."""
+    return {(i.id1, i.id2) for i in O.interactions if i.isReal and getattr(i.phys, "cohesionBroken", True) is False}
+
+
 # --- materials: particles (cohesive_frictional) and tools (steel, frictional, never bonded)
 # CohFrictMat's `poisson` is the shear/normal stiffness ratio ks/kn, taken from the material's Poisson ratio.
 DENSITY_SCALING = 10.0
@@ -112,6 +117,7 @@ O.dt = min(O.dt, 0.5 * math.sqrt(_lightest / max(471238.89803846896, 196349.5408
 
 
 bonds_initial = intact_bonds()
+_bonds_at_start = bonded_pairs()
 for i in punch:
     O.bodies[i].state.vel = (0.0, 0.0, -PUNCH_SPEED)
 t_start = O.time
@@ -119,8 +125,13 @@ recorder.iterPeriod = max(1, int(MAX_DEFLECTION / (PUNCH_SPEED * O.dt) / 400))
 _start_positions = {b.id: Vector3(b.state.pos) for b in O.bodies if isinstance(b.shape, Sphere)}
 O.run()
 O.wait()
-# final state for ParaView (final_spheres.vtk): radius, displacement since the start
+# final state for ParaView (final_spheres.vtk): radius, displacement since the start, bonds broken per particle
 try:
+    _lost = {}
+    _now = bonded_pairs()
+    for _a, _b2 in globals().get("_bonds_at_start", set()) - _now:
+        _lost[_a] = _lost.get(_a, 0) + 1
+        _lost[_b2] = _lost.get(_b2, 0) + 1
     _displacement = {_b.id: (_b.state.pos - _start_positions[_b.id]) for _b in O.bodies if _b.id in _start_positions}
     with open("final_spheres.vtk", "w") as _vtk:
         _ids = sorted(_displacement)
@@ -139,6 +150,9 @@ try:
         for _k in _ids:
             _d = _displacement[_k]
             _vtk.write("%r %r %r\n" % (_d[0], _d[1], _d[2]))
+        _vtk.write("SCALARS broken_bonds int 1\nLOOKUP_TABLE default\n")
+        for _k in _ids:
+            _vtk.write("%d\n" % _lost.get(_k, 0))
 except Exception as _exc:  # the picture is a by-product: never fail the run for it
     print("VTK export failed:", _exc)
 

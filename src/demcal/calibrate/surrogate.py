@@ -132,14 +132,18 @@ class SurrogateCalibration(CalibrationMethod):
     def _from_store(self) -> np.ndarray:
         """Every completed run of the current model in the store, for the targets' tests (their points)."""
         import json
+        from ..runs.spec import RunSpec
         rows = []
+        base = self.study.start_values()
         for path in sorted(self.study.store.root.glob("*/result.json")):
             data = json.loads(path.read_text())
-            spec = data["spec"]
-            if not data.get("ok") or sorted(spec["effects"]) != sorted(self.study.model.effects):
+            spec = RunSpec.from_json(data["spec"])
+            params = spec.params
+            if not data.get("ok") or not all(f.low <= params.get(f.name, math.nan) <= f.high for f in self.factors):
                 continue
-            params = spec["parameters"]
-            if all(f.low <= params.get(f.name, math.nan) <= f.high for f in self.factors):
+            # the same test, model, material and fixed parameters: only the factors may differ
+            point = {**base, **{f.name: params[f.name] for f in self.factors}}
+            if any(self.study.spec(test, point, spec.seed).canonical() == spec.canonical() for test in self.tests):
                 rows.append(tuple(float(f.to_coded(params[f.name])) for f in self.factors))
         unique = sorted(set(rows))
         if len(unique) < 2 * len(self.factors) + 2:

@@ -60,10 +60,16 @@ class Calibration:
         """Mean and scatter of every target at each point (failed replicates excluded, counted)."""
         tests = sorted({t for t, _ in self.targets})
         specs, where = [], []
+        repeats: dict[tuple, int] = {}
         for i, point in enumerate(points):
             values = {**self.fixed, **point}
+            # a design's repeated point (its centre runs) is a true replicate: new seeds, so a test with
+            # seed scatter gives the pure error (a deterministic test gives the same numbers again)
+            repeat = repeats.get(tuple(sorted(values.items())), 0)
+            repeats[tuple(sorted(values.items()))] = repeat + 1
             for test in tests:
                 for seed in seeds:
+                    seed = seed + repeat * len(seeds)
                     specs.append(self.study.spec(test, values, seed))
                     where.append((i, test, seed))
         timeouts = [self.study.tests[t].timeout_s for _, t, _ in where]
@@ -204,8 +210,10 @@ class Calibration:
         held = {f.name: v for f, v in ((f, climbed["best_point"][f.name]) for f in self.factors)
                 if f.name not in names}
         if len(factors) == 1:
-            coded = pd.DataFrame({names[0]: [-1.0, 0.0, 1.0] + [0.0] * (cfg["centre"] - 1)})
-            design = designs.Design("three_level", factors, coded, notes=["one factor: levels -1, 0, +1 + centre"])
+            # five levels: a quadratic in one factor keeps 2 residual df even when replicates are identical
+            coded = pd.DataFrame({names[0]: [-1.0, -0.5, 0.0, 0.5, 1.0] + [0.0] * (cfg["centre"] - 1)})
+            design = designs.Design("five_level", factors, coded,
+                                    notes=["one factor: levels -1, -0.5, 0, +0.5, +1 + centre"])
         elif cfg["design"] == "box_behnken" and len(factors) >= 3:
             design = designs.box_behnken(factors, cfg["centre"])
         else:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..responses import heap
 from ..responses.curves import Curve
-from .base import Condition, Geometry, Observable, ResponseError, register
+from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
 from .common import cylinder_stl, frustum_stl, liggghts_seeds, rayleigh_time_s, rectangle_stl, sieve_classes
 
 FILL_SOLID_FRACTION = 0.20  # loose packing assumed when sizing the insertion region
@@ -69,6 +69,7 @@ class AngleOfRepose(Geometry):
         Condition("fit_band_high", "1", 0.85, "upper end of the fitted flank, fraction of heap height", 0.1, 1.0),
         Condition("max_lost_fraction", "1", 0.02, "fraction of particles that may leave the domain", 0.0, 1.0),
     )
+    final_state = FinalState("final.dump", "height_mm", "the heap, coloured by height above the plate (mm)")
     reveals = {e: ("angle_of_repose_deg", "heap_height_mm", "surface_profile")
                for e in ("cohesion", "rolling_resistance", "size_distribution", "particle_shape")}
     observables = (

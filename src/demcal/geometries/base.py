@@ -56,6 +56,15 @@ class Observable:
     curve: bool = False
 
 
+@dataclass(frozen=True)
+class FinalState:
+    """The file a run of this geometry leaves with its final particles, and what a picture colours them by
+    (height_mm, broken_bonds or displacement_mm): the report renders it, ParaView opens it."""
+    file: str
+    colour_by: str
+    caption: str
+
+
 class Geometry(ABC):
     """One standard test. Subclasses are registered with @register and hold no state."""
 
@@ -73,6 +82,7 @@ class Geometry(ABC):
     conditions: tuple[Condition, ...] = ()
     observables: tuple[Observable, ...] = ()
     tiny_conditions: Mapping[str, Any] = {}  # the documented test-suite size
+    final_state: FinalState | None = None  # what the report renders in 3-D (None: nothing worth a picture)
 
     def is_moot(self, effect: str) -> bool:
         """True when switching `effect` on cannot change this test's responses."""

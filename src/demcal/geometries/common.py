@@ -95,3 +95,12 @@ def sieve_classes(sieve: dict) -> list[dict]:
     total_number = sum(numbers)
     return [{"radius_m": d / 2, "mass_fraction": m / total_mass, "number_fraction": n / total_number}
             for (d, m), n in zip(classes, numbers)]
+
+
+def bond_contacts_condition():
+    """How a bond's springs combine with the contact law of the two particles it joins."""
+    from .base import Condition
+    return Condition("bond_contacts", "", "replace",
+                     "replace: a bond's springs replace the contact's while it holds; parallel: they add to the "
+                     "contact springs (EDEM BondingV2 and PFC's parallel bond: bonded particles also push by "
+                     "their contact law, whose modulus then sets the stiffness)", choices=("replace", "parallel"))

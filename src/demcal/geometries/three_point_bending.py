@@ -11,7 +11,8 @@ import numpy as np
 
 from ..responses import curves
 from ..responses.curves import Curve
-from .base import Condition, Geometry, Observable, ResponseError, register
+from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
+from .common import bond_contacts_condition
 
 QUASI_STATIC_MIN = 0.9
 
@@ -24,11 +25,13 @@ class ThreePointBending(Geometry):
     timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
+    final_state = FinalState("final_spheres.vtk", "broken_bonds", "the specimen after the test, coloured by the bonds each particle lost")
     reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "displacement_at_peak_mm", "force_displacement"),
                "bond_moment": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
                "bond_strength_scatter": ("peak_force_N", "displacement_at_peak_mm", "work_to_peak_mJ",
                                          "force_displacement")}
     conditions = (
+        bond_contacts_condition(),
         Condition("cross_section", "", "rectangular", "rectangular strip (the shell paper) or round beam (a branch, "
                   "diameter = beam_height_mm)", choices=("rectangular", "round")),
         Condition("beam_length_mm", "mm", 60.0, "beam length (along x)", 1.0, 2000.0),

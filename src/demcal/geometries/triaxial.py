@@ -16,7 +16,7 @@ import numpy as np
 
 from ..responses import curves
 from ..responses.curves import Curve
-from .base import Condition, Geometry, Observable, ResponseError, register
+from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
 from .three_point_bending import quasi_static_warning
 
 
@@ -41,6 +41,7 @@ class Triaxial(Geometry):
         Condition("numerical_damping", "1", 0.2, "YADE local (non-viscous) damping", 0.0, 0.99),
         Condition("curve_points", "1", 300, "recorded points up to max_axial_strain", 10, 100000, integer=True),
     )
+    final_state = FinalState("final_spheres.vtk", "displacement_mm", "the specimen at the end of loading, coloured by displacement since the start of loading (mm)")
     reveals = {"cohesion": ("peak_deviator_kPa", "failure_stress_kPa", "deviator_curve"),
                "rolling_resistance": ("peak_deviator_kPa", "failure_stress_kPa", "volumetric_strain_at_peak",
                                       "deviator_curve", "volumetric_curve"),

@@ -15,7 +15,8 @@ import numpy as np
 
 from ..responses import curves
 from ..responses.curves import Curve
-from .base import Condition, ConditionsView, Geometry, Observable, ResponseError, register
+from .base import Condition, ConditionsView, FinalState, Geometry, Observable, ResponseError, register
+from .common import bond_contacts_condition
 from .three_point_bending import quasi_static_warning
 
 
@@ -27,10 +28,12 @@ class UniaxialCompression(Geometry):
     timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius
+    final_state = FinalState("final_spheres.vtk", "broken_bonds", "the specimen after the test, coloured by the bonds each particle lost")
     reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "strain_at_peak", "force_displacement"),
                "bond_moment": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
                "bond_strength_scatter": ("peak_force_N", "strain_at_peak", "work_to_peak_mJ", "force_displacement")}
     conditions = (
+        bond_contacts_condition(),
         Condition("orientation", "", "axial", "axial: standing on its end; radial: lying on its side",
                   choices=("axial", "radial")),
         Condition("diameter_mm", "mm", 10.0, "specimen diameter", 0.5, 1000.0),

@@ -12,6 +12,7 @@ import os
 import shutil
 import socket
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,6 +96,7 @@ class CorruptRun(Exception):
     pass
 
 
+CLAIM_WRITE_S = 10.0  # s: an unreadable claim older than this has no live writer
 CLAIM_POLL_S = 0.5
 
 
@@ -113,8 +115,15 @@ class Claim:
     def _owner_alive(self) -> bool:
         try:
             host, pid = self.path.read_text().split()[:2]
+        except FileNotFoundError:
+            return True  # released just now: the next attempt takes it
         except (OSError, ValueError):
-            return True  # being written, or unreadable: assume alive and wait
+            # unreadable or empty (a claim from before claims were written whole): its writer is gone
+            # once it is older than any write takes
+            try:
+                return time.time() - self.path.stat().st_mtime < CLAIM_WRITE_S
+            except FileNotFoundError:
+                return True
         if host != socket.gethostname():
             return True
         try:
@@ -125,12 +134,22 @@ class Claim:
             return True
         return True
 
+    def _create(self) -> None:
+        """Make the claim whole or not at all: write a private file, then hard-link it to the claim's
+        name (atomic, and FileExistsError when another holds it), so a kill never leaves an empty claim."""
+        private = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}")
+        private.write_text(f"{socket.gethostname()} {os.getpid()} {time.time():.0f}\n")
+        try:
+            os.link(private, self.path)
+        finally:
+            private.unlink(missing_ok=True)
+
     def __enter__(self) -> "Claim":
         self.store.root.mkdir(parents=True, exist_ok=True)
         deadline = time.monotonic() + self.timeout_s + 60.0
         while True:
             try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+                self._create()
             except FileExistsError:
                 if not self._owner_alive():
                     self.path.unlink(missing_ok=True)
@@ -144,8 +163,6 @@ class Claim:
                                        f"and did not finish in {self.timeout_s:g} s")
                 time.sleep(CLAIM_POLL_S)
                 continue
-            with os.fdopen(fd, "w") as handle:
-                handle.write(f"{socket.gethostname()} {os.getpid()} {time.time():.0f}\n")
             self.held = True
             done = self.store.load(self.key)  # finished between our cache check and the claim
             if done is not None and done.ok:

@@ -1,0 +1,154 @@
+"""Assemble the report: collect what the study has done, draw the figures and renders, write the
+tables (CSV + Markdown) and the page into STUDY/report/."""
+from __future__ import annotations
+
+import html
+import shutil
+from pathlib import Path
+
+import pandas as pd
+
+from ..calibrate.tables import markdown
+from ..runs.store import atomic_write_text
+from ..study import Study
+from ..versions import ladder as version_ladder
+from . import figures as fg
+from . import tables as tb
+from .collect import StudyRecord, collect
+from .page import Section, figure_html, page_html, table_html
+from .renders import render_final_state
+
+REPORT_DIR = "report"
+OWN_SUFFIXES = (".png", ".vtp", ".csv", ".md", ".html")
+
+
+def _fresh(folder: Path) -> None:
+    """Empty the report folder of what an earlier report wrote (nothing else lives there)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for path in folder.iterdir():
+        if path.is_file() and path.suffix in OWN_SUFFIXES:
+            path.unlink()
+        elif path.is_dir():
+            shutil.rmtree(path)
+
+
+class _Writer:
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.figures: list[fg.Figure] = []
+        self.tables: list[str] = []
+
+    def figs(self, section: Section, made: list) -> None:
+        for f in made:
+            if f is None:
+                continue
+            self.figures.append(f)
+            section.parts.append(figure_html(f, self.folder))
+
+    def table(self, section: Section, name: str, title: str, frame: pd.DataFrame | None, note: str = "") -> None:
+        if frame is None or frame.empty:
+            return
+        atomic_write_text(self.folder / f"{name}.csv", frame.to_csv(index=False))
+        atomic_write_text(self.folder / f"{name}.md", f"# {title}\n\n{markdown(frame, 5)}" + (f"\n{note}\n" if note else ""))
+        self.tables.append(name)
+        section.parts.append(f"<h3>{html.escape(title)}</h3>{table_html(frame)}"
+                             + (f"<p class=note>{html.escape(note)}</p>" if note else "")
+                             + f"<p class=note>{name}.csv, {name}.md</p>")
+
+
+def _ladder(record: StudyRecord) -> dict | None:
+    if len(record.versions) < 2 or any(v.comparison is None for v in record.versions):
+        return None
+    return version_ladder(record.study.folder, quiet=True)
+
+
+def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:
+    record = collect(study, runs=runs, workers=workers, quiet=quiet)
+    folder = study.outputs / REPORT_DIR
+    _fresh(folder)
+    w = _Writer(folder)
+    sections = []
+
+    # --- comparison
+    s = Section("Model against measurement",
+                "Every test of the study at each model version's calibrated parameters, with seeds "
+                "1001… (the verification and comparison seeds).")
+    w.figs(s, fg.zscore_figure(record, folder) + fg.parity_figure(record, folder) + fg.curve_figures(record, folder))
+    for v in record.versions:
+        if v.comparison:
+            w.table(s, f"comparison_v{v.number}", f"Comparison, {v.label}", tb.comparison_table(v.comparison),
+                    "; ".join(v.comparison.get("notes", [])))
+    if not s.parts:
+        s.parts.append("<p>No comparison yet: run <code>demcal compare STUDY</code> (or the report without "
+                       "--no-runs).</p>")
+    sections.append(s)
+
+    # --- calibration result
+    if record.summary:
+        s = Section(f"Calibration ({record.method or 'doe'})")
+        w.table(s, "calibrated_parameters", "Calibrated parameters", tb.parameters_table(record.summary, study))
+        w.table(s, "verification", "Verification runs (new seeds)", tb.verification_table(record.summary))
+        if record.summary.get("stopped"):
+            s.parts.append(f"<p>Stopped: {html.escape(str(record.summary['stopped']))}</p>")
+        sections.append(s)
+
+    # --- DoE chain
+    s = Section("Screening and steepest ascent")
+    w.figs(s, fg.pareto_figures(record, folder) + fg.ascent_figure(record, folder))
+    for target, anova in record.anovas("screen").items():
+        w.table(s, f"anova_screen_{fg._slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
+    w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
+    if s.parts:
+        sections.append(s)
+    s = Section("Response surface")
+    w.figs(s, fg.rsm_figures(record, folder))
+    for target, anova in record.anovas("rsm").items():
+        w.table(s, f"anova_rsm_{fg._slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
+                tb.anova_table(anova), "; ".join(anova.get("notes", [])))
+        w.table(s, f"fit_rsm_{fg._slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
+    if s.parts:
+        sections.append(s)
+
+    # --- optimisation
+    s = Section("Optimisation")
+    w.figs(s, fg.optimisation_figures(record, folder) + fg.surrogate_figure(record, folder))
+    trials = record.table("optuna_trials")
+    if trials is not None and "objective" in trials:
+        w.table(s, "best_trials", "The ten best trials", trials.sort_values("objective").head(10))
+    w.table(s, "surrogate_rounds", "Surrogate rounds", record.table("surrogate_rounds"))
+    if s.parts:
+        sections.append(s)
+
+    # --- diagnosis
+    s = Section("Diagnosis: what the model lacks")
+    ladder = _ladder(record)
+    w.figs(s, fg.diagnosis_figure(record, folder) + fg.ladder_figure(ladder, folder))
+    if record.diagnosis:
+        s.intro = (f"Diagnosis of version {record.diagnosis_version}: "
+                   + html.escape(record.diagnosis["verdict"]))
+        w.table(s, "diagnosis_candidates", "Candidate effects, ranked", tb.candidates_table(record.diagnosis))
+    if ladder:
+        w.table(s, "ladder", "Model versions (the error ladder)", tb.ladder_table(ladder))
+    if s.parts:
+        sections.append(s)
+
+    # --- 3-D final states
+    s = Section("Final states (3-D)", "Off-screen renders of each test's first comparison run of the current "
+                                      "version; the .vtp files next to them open in ParaView.")
+    current = record.versions[-1] if record.versions else None
+    for test in study.tests.values():
+        runs_ = [r for r in (current.runs.get(test.name, []) if current else []) if r.ok]
+        if runs_:
+            w.figs(s, [render_final_state(runs_[0].run_dir, test.geometry, test.name, f"v{current.number}", folder)])
+    if s.parts:
+        sections.append(s)
+
+    summary_lines = [f"study <b>{html.escape(study.name)}</b>: {html.escape(study.description)}",
+                     f"model: {html.escape(study.model.contact_law)} + "
+                     f"[{html.escape(', '.join(study.model.effects))}], {len(record.versions)} version(s)",
+                     f"tests: {html.escape(', '.join(f'{t.name} ({t.geometry}, {t.solver})' for t in study.tests.values()))}",
+                     f"solver runs started for this report: {record.solver_runs} (the rest came from the store)"]
+    page = folder / "report.html"
+    atomic_write_text(page, page_html(f"demcal report: {study.name}", summary_lines, sections))
+    return {"report": str(page), "figures": [f.name for f in w.figures], "tables": w.tables,
+            "vtk": sorted(p.name for p in folder.glob("*.vtp")), "solver_runs": record.solver_runs}

@@ -1,0 +1,95 @@
+"""What a study has done, read back for the report: its model versions, each version's comparison with
+the runs behind it, the calibration outputs of the current version and the diagnosis.
+
+Solver runs: the comparison of a version that has none on disk is made now, through the store (every
+run the calibration or an earlier comparison made is reused; `runs=False` reads only what is on disk)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from ..diagnosis.compare import compare
+from ..diagnosis.elements import Evaluator
+from ..runs.store import RunResult
+from ..study import Study
+from ..versions import current_version, load_version
+
+
+@dataclass
+class Version:
+    number: int
+    study: Study
+    comparison: dict | None  # diagnosis/compare.json of this version
+    runs: dict[str, list[RunResult]] = field(default_factory=dict)  # test -> the comparison's runs, seed order
+
+    @property
+    def label(self) -> str:
+        effects = ", ".join(self.study.model.effects) or "no effects"
+        return f"v{self.number} ({effects})"
+
+
+def _json(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _csv(path: Path) -> pd.DataFrame | None:
+    return pd.read_csv(path) if path.is_file() else None
+
+
+@dataclass
+class StudyRecord:
+    study: Study  # the current version
+    versions: list[Version]
+    summary: dict | None  # calibration/summary.json
+    calibration_dir: Path
+    diagnosis: dict | None  # the newest version's diagnosis (add-effect archives it with its version)
+    diagnosis_version: int | None = None
+    solver_runs: int = 0  # runs the report itself started
+
+    def table(self, name: str) -> pd.DataFrame | None:
+        return _csv(self.calibration_dir / f"{name}.csv")
+
+    def anovas(self, stage: str) -> dict[str, dict]:
+        """target -> the reduced-model ANOVA of stage screen or rsm (as the chain wrote it)."""
+        out = {}
+        for path in sorted(self.calibration_dir.glob(f"{stage}_anova_*.json")):
+            data = json.loads(path.read_text())
+            out[path.stem.removeprefix(f"{stage}_anova_")] = data.get("reduced", data)
+        return out
+
+    @property
+    def method(self) -> str:
+        return (self.study.calibration.method if self.study.calibration else "") or ""
+
+    @property
+    def optuna_storage(self) -> Path:
+        return self.calibration_dir / "optuna.db"
+
+
+def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> StudyRecord:
+    evaluator = Evaluator(workers, quiet, limit_failures=False)
+    versions = []
+    for number in range(1, current_version(study.folder) + 1):
+        version_study = study if number == current_version(study.folder) else load_version(study.folder, number)
+        path = version_study.outputs / "diagnosis" / "compare.json"
+        comparison = _json(path)
+        if comparison is None and runs:
+            comparison = compare(version_study, evaluator=evaluator, quiet=quiet)
+        version = Version(number, version_study, comparison)
+        if comparison is not None and runs:
+            point = {k: float(v) for k, v in comparison["parameters"].items()}
+            (version.runs,) = evaluator.run([(version_study, point, list(version_study.tests))],
+                                            comparison["seeds"], label=f"report v{number}")
+        versions.append(version)
+    calibration_dir = study.outputs / "calibration"
+    diagnosis, diagnosis_version = None, None
+    for version in reversed(versions):
+        diagnosis = _json(version.study.outputs / "diagnosis" / "diagnosis.json")
+        if diagnosis is not None:
+            diagnosis_version = version.number
+            break
+    return StudyRecord(study, versions, _json(calibration_dir / "summary.json"), calibration_dir, diagnosis,
+                       diagnosis_version, solver_runs=evaluator.count.started)

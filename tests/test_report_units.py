@@ -1,0 +1,38 @@
+"""Report pieces without solvers: the ANOVA table in Design-Expert's layout on the shell paper's
+published screening (its F values and significance words), the page's self-containment."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from demcal.calibrate.anova import analyze
+from demcal.report import tables
+from demcal.report.page import Section, page_html, table_html
+
+REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference"
+
+
+def test_anova_table_in_design_expert_layout_on_the_shell_screening():
+    raw = pd.read_csv(REFERENCE / "shell_bending_pb.csv", comment="#")
+    factors = ["X1", "X2", "X3", "X4", "X5"]
+    coded = raw.copy()
+    for f in factors:  # the published levels are the design's -1 / +1
+        lo, hi = raw[f].min(), raw[f].max()
+        coded[f] = (2 * raw[f] - lo - hi) / (hi - lo)
+    frame = tables.anova_table(analyze(coded, "F_max", factors, "linear").to_json())
+    rows = frame.set_index("Source")
+    assert list(frame.columns) == ["Source", "Sum of Squares", "df", "Mean Square", "F-value", "p-value", ""]
+    assert list(rows.index) == ["Model", *factors, "Residual", "Cor Total"]  # no replicates: no lack of fit
+    assert round(rows.loc["Model", "F-value"], 2) == 41.50 and round(rows.loc["X1", "F-value"], 2) == 126.07
+    assert rows.loc["X1", "p-value"] == "< 0.0001" and rows.loc["X3", "p-value"] == "0.0817"
+    assert rows.loc["X1", ""] == rows.loc["X2", ""] == "significant"  # the paper: X1 and X2
+    assert {rows.loc[f, ""] for f in ("X3", "X4", "X5")} == {"not significant"}
+    assert round(rows.loc["Residual", "Sum of Squares"], 2) == 29.33 and rows.loc["Cor Total", "df"] == 11
+
+
+def test_page_is_one_file_without_outside_references():
+    frame = pd.DataFrame({"a": [1.0, None], "b": ["x<y", "z"]})
+    text = page_html("t", ["line"], [Section("s", "intro", [table_html(frame)])])
+    assert "x&lt;y" in text and "None" not in text
+    assert "http" not in text and "<link" not in text and "src=\"" not in text.replace("src=\"data:", "")
