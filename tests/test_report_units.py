@@ -10,7 +10,7 @@ from demcal.calibrate.anova import analyze
 from demcal.report import tables
 from demcal.report.page import Section, page_html, table_html
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference"
+REFERENCE = Path(__file__).parent / "golden"  # copies of ../shared/reference/ (the CI checkout has only the repo)
 
 
 def test_anova_table_in_design_expert_layout_on_the_shell_screening():

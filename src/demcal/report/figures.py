@@ -401,6 +401,8 @@ def diagnosis_figure(record: StudyRecord, folder: Path) -> list[Figure]:
     names = [c["effect"] for c in candidates]
     values = [c["predicted_error_after"] for c in candidates]
     ax.barh(names, values, color=["tab:green" if c["beyond_noise"] else "0.6" for c in candidates])
+    for y, v in enumerate(values):  # a bar of length 0 (the misfit fully explained) still shows its value
+        ax.text(v, y, f" {v:.2f}", va="center", fontsize=8)
     ax.axvline(d["weighted_error_now"], color="r", ls="--", label=f"now {d['weighted_error_now']:.2f}")
     recal = math.sqrt(d["chi2_recalibrated"] / max(len(d["elements"]), 1))
     ax.axvline(recal, color="tab:orange", ls=":", label=f"recalibrated, no new effect {recal:.2f}")
