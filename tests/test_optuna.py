@@ -182,3 +182,27 @@ def test_a_sampler_whose_package_is_missing_is_refused_before_any_run(monkeypatc
         optuna_search.OptunaCalibration(load(study), quiet=True).run()
     assert "needs the package 'torch'" in str(info.value.problems[0])
     assert not (study / "runs").exists()  # nothing ran
+
+
+def test_surrogate_store_design_takes_only_runs_of_this_model_and_test(tmp_path):
+    """design = "store" trains on stored runs whose whole specification is this study's at some factor
+    values: runs with other fixed parameters, another test or outside the ranges are left out."""
+    import json
+    from demcal.calibrate.surrogate import SurrogateCalibration
+    from demcal.study import load
+    folder = write_study(tmp_path / "drop", SURROGATE_DROP.replace("samples = 16", 'design = "store"'))
+    study = load(folder)
+    base = study.start_values()
+
+    def stored(key: str, values: dict, ok: bool = True) -> None:
+        run = study.store.run_dir(key)
+        run.mkdir(parents=True)
+        (run / "result.json").write_text(json.dumps({"spec": study.spec("drop", {**base, **values}).to_json(), "ok": ok}))
+    for i in range(10):  # ten points of this model: kept
+        stored(f"good{i}", {"restitution_pw": 0.35 + 0.04 * i, "friction_pw": 0.3 + 0.04 * i})
+    stored("otherfixed", {"restitution_pw": 0.5, "friction_pw": 0.5, "friction_pp": 0.9})  # another fixed value
+    stored("outside", {"restitution_pw": 0.95, "friction_pw": 0.5})  # outside the range
+    stored("failed", {"restitution_pw": 0.6, "friction_pw": 0.6}, ok=False)
+    design = SurrogateCalibration(study, quiet=True)._from_store()
+    assert len(design) == 10
+    assert np.all(np.abs(design) <= 1.0 + 1e-12)
