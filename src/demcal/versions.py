@@ -155,6 +155,24 @@ def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> di
             "parameters": added, "starts": starts}
 
 
+def ladder_row(version: int, study: Study, comparison: dict) -> dict:
+    """One rung: a version's effects, calibrated parameters, errors from its comparison, AIC/BIC, solver runs."""
+    calibration = study.outputs / "calibration" / "summary.json"
+    summary = json.loads(calibration.read_text()) if calibration.is_file() else {}
+    p = len(comparison["calibrated"])
+    t = comparison["totals"]
+    runs = sum(stage.get("runs", 0) for stage in summary.get("runs", {}).values())
+    diag = study.outputs / "diagnosis" / "diagnosis.json"
+    diagnosis = json.loads(diag.read_text()) if diag.is_file() else {}
+    return {"version": version, "effects": comparison["effects"], "calibrated_parameters": p,
+            "calibrated": bool(summary), "elements": t["elements"], "chi2": t["chi2"],
+            "weighted_error": t["weighted_error"], "max_abs_z": t["max_abs_z"],
+            "aic": t["chi2"] + 2 * p, "bic": t["chi2"] + p * math.log(max(t["elements"], 1)),
+            "z": {e["element"]: e["z"] for e in comparison["elements"]},
+            "calibration_runs": runs, "compare_runs": comparison["runs"]["runs"],
+            "diagnosis_runs": diagnosis.get("runs", {}).get("runs", 0)}
+
+
 def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet: bool = False) -> dict:
     """Each version with its effects, calibrated parameters, errors, AIC/BIC and solver runs. A version
     without a comparison is compared now (from the store where its runs exist)."""
@@ -164,18 +182,5 @@ def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet:
         study = load_version(folder, version)
         path = study.outputs / "diagnosis" / "compare.json"
         result = json.loads(path.read_text()) if path.is_file() else compare(study, replicates, workers, quiet)
-        calibration = study.outputs / "calibration" / "summary.json"
-        summary = json.loads(calibration.read_text()) if calibration.is_file() else {}
-        p = len(result["calibrated"])
-        t = result["totals"]
-        runs = sum(stage.get("runs", 0) for stage in summary.get("runs", {}).values())
-        diag = study.outputs / "diagnosis" / "diagnosis.json"
-        diagnosis = json.loads(diag.read_text()) if diag.is_file() else {}
-        rows.append({"version": version, "effects": result["effects"], "calibrated_parameters": p,
-                     "calibrated": bool(summary), "elements": t["elements"], "chi2": t["chi2"],
-                     "weighted_error": t["weighted_error"], "max_abs_z": t["max_abs_z"],
-                     "aic": t["chi2"] + 2 * p, "bic": t["chi2"] + p * math.log(max(t["elements"], 1)),
-                     "z": {e["element"]: e["z"] for e in result["elements"]},
-                     "calibration_runs": runs, "compare_runs": result["runs"]["runs"],
-                     "diagnosis_runs": diagnosis.get("runs", {}).get("runs", 0)})
+        rows.append(ladder_row(version, study, result))
     return {"study": folder.name, "versions": rows}

@@ -47,6 +47,17 @@ def _sampler(name: str, seed: int):
                                     f"not installed: {exc}", "pip install cmaes (cmaes) or torch (gp)")])
 
 
+def storage_url(study) -> str:
+    """The study's Optuna storage: [calibration.optuna] storage, or SQLite in its calibration folder."""
+    configured = study.calibration.optuna["storage"] if study.calibration else ""
+    return configured or f"sqlite:///{(study.outputs / 'calibration' / 'optuna.db').resolve()}"
+
+
+def optuna_study_name(study) -> str:
+    """One Optuna study per demcal study and model version (its effects): a shared storage keeps them apart."""
+    return f"{study.name}-{'+'.join(study.model.effects) or 'base'}"
+
+
 def _storage(url: str):
     if url.startswith("journal:"):
         from optuna.storages.journal import JournalFileBackend, JournalStorage
@@ -105,8 +116,8 @@ class OptunaCalibration(CalibrationMethod):
         from optuna.trial import TrialState
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         self.out.mkdir(parents=True, exist_ok=True)
-        url = self.cfg["storage"] or f"sqlite:///{(self.out / 'optuna.db').resolve()}"
-        name = f"{self.study.name}-{'+'.join(self.study.model.effects) or 'base'}"
+        url = storage_url(self.study)
+        name = optuna_study_name(self.study)
         storage = _storage(url)
         existing = len(optuna.create_study(study_name=name, storage=storage, load_if_exists=True,
                                            direction="minimize").trials)

@@ -65,8 +65,8 @@ class Calibration:
             values = {**self.fixed, **point}
             # a design's repeated point (its centre runs) is a true replicate: new seeds, so a test with
             # seed scatter gives the pure error (a deterministic test gives the same numbers again)
-            repeat = repeats.get(tuple(sorted(values.items())), 0)
-            repeats[tuple(sorted(values.items()))] = repeat + 1
+            key = tuple(sorted(values.items()))
+            repeat = repeats[key] = repeats.get(key, -1) + 1
             for test in tests:
                 for seed in seeds:
                     seed = seed + repeat * len(seeds)

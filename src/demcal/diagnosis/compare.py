@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..calibrate.objectives import curve_rmse
 from ..calibrate.tables import markdown
 from ..study import CurveMeasurement, Study
 from .elements import (Element, Evaluator, calibrated_point, comparison_seeds, elements, failures_of,
@@ -55,13 +56,9 @@ def _curve_summaries(study: Study, runs, rows: list[dict]) -> list[dict]:
                 curve = r.responses.get(observable) if r.ok else None
                 if curve is None:
                     continue
-                sx, sy = curve.arrays()
-                order = np.argsort(sx)
-                mx, my = np.asarray(m.x_values), np.asarray(m.y_values)
-                inside = (mx >= sx[order][0]) & (mx <= sx[order][-1])
-                if inside.any():
-                    sim = np.interp(mx[inside], sx[order], sy[order])
-                    rmses.append(float(np.sqrt(np.mean((sim - my[inside]) ** 2))))
+                rmse = curve_rmse(*curve.arrays(), m.x_values, m.y_values)
+                if math.isfinite(rmse):  # inf: the simulated curve does not reach the measured abscissae
+                    rmses.append(rmse)
             mine = [r for r in rows if r["test"] == test.name and r["observable"] == observable]
             worst = max(mine, key=lambda r: abs(r["z"]) if math.isfinite(r["z"]) else -1, default=None)
             out.append({"test": test.name, "observable": observable, "rmse": float(np.mean(rmses)) if rmses else None,

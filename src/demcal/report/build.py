@@ -11,7 +11,7 @@ import pandas as pd
 from ..calibrate.tables import markdown
 from ..runs.store import atomic_write_text
 from ..study import Study
-from ..versions import ladder as version_ladder
+from ..versions import ladder_row
 from . import figures as fg
 from . import tables as tb
 from .collect import StudyRecord, collect
@@ -57,9 +57,11 @@ class _Writer:
 
 
 def _ladder(record: StudyRecord) -> dict | None:
+    """The error ladder from the versions and comparisons already collected (no study is loaded twice)."""
     if len(record.versions) < 2 or any(v.comparison is None for v in record.versions):
         return None
-    return version_ladder(record.study.folder, quiet=True)
+    return {"study": record.study.folder.name,
+            "versions": [ladder_row(v.number, v.study, v.comparison) for v in record.versions]}
 
 
 def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:

@@ -64,10 +64,6 @@ class StudyRecord:
     def method(self) -> str:
         return (self.study.calibration.method if self.study.calibration else "") or ""
 
-    @property
-    def optuna_storage(self) -> Path:
-        return self.calibration_dir / "optuna.db"
-
 
 def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> StudyRecord:
     evaluator = Evaluator(workers, quiet, limit_failures=False)

@@ -288,16 +288,16 @@ def _optuna_trials(record: StudyRecord):
     if record.method != "optuna":
         return None, None
     import optuna
-    storage = (record.study.calibration.optuna.get("storage") or "") if record.study.calibration else ""
-    if not storage and not record.optuna_storage.is_file():
-        return None, None
-    if storage.startswith("journal:"):
+    from ..calibrate.optuna_search import optuna_study_name, storage_url
+    url = storage_url(record.study)
+    if url.startswith("journal:"):
         return None, None  # a shared journal: read it with optuna itself
-    url = storage or f"sqlite:///{record.optuna_storage}"
-    names = optuna.get_all_study_names(url)
-    if not names:
+    if url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).is_file():
+        return None, None  # not calibrated yet: do not create an empty database
+    name = optuna_study_name(record.study)
+    if name not in optuna.get_all_study_names(url):
         return None, None
-    study = optuna.load_study(study_name=names[0], storage=url)
+    study = optuna.load_study(study_name=name, storage=url)
     trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None]
     return study, trials
 
