@@ -93,6 +93,32 @@ def test_failed_runs_are_fail_trials_with_their_reason(tmp_path):
     assert all(t.state.name == "FAIL" and "timeout" in t.user_attrs["failure"] for t in stored.trials)
 
 
+OPEN_AT_ONCE = """
+import sys, time
+import optuna
+from demcal.calibrate.optuna_search import open_storage
+opener, url, start = sys.argv[1], sys.argv[2], float(sys.argv[3])
+while time.time() < start:  # every process opens the new database in the same instant
+    pass
+storage = open_storage(url) if opener == "demcal" else optuna.storages.RDBStorage(url)
+optuna.create_study(study_name="s", storage=storage, load_if_exists=True)
+"""
+
+
+def _open_at_once(opener: str, db, processes: int = 6) -> int:
+    """How many of `processes` fail to open one fresh SQLite storage when all open it together."""
+    start = time.time() + 3.0  # after every interpreter has imported optuna
+    launched = [subprocess.Popen([sys.executable, "-c", OPEN_AT_ONCE, opener, f"sqlite:///{db}", str(start)],
+                                 stderr=subprocess.PIPE) for _ in range(processes)]
+    return sum(p.wait() != 0 for p in launched)
+
+
+def test_processes_opening_a_new_storage_together_all_succeed(tmp_path):
+    """Optuna's own first open races (optuna/optuna#1092): this made the killed-calibration test fail
+    when its polling opened the database while the calibration created it. open_storage retries."""
+    assert _open_at_once("demcal", tmp_path / "together.db") == 0
+
+
 @pytest.mark.solver
 def test_a_killed_optuna_calibration_resumes_from_its_storage(tmp_path):
     import optuna

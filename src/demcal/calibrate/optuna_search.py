@@ -15,6 +15,7 @@ Objective: see objectives.py. Stops when every target is within `tolerance_z` me
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,11 +59,30 @@ def optuna_study_name(study) -> str:
     return f"{study.name}-{'+'.join(study.model.effects) or 'base'}"
 
 
-def _storage(url: str):
+SCHEMA_ATTEMPTS = 8  # processes opening one fresh database at once race to create its tables
+
+
+def open_storage(url: str):
+    """The Optuna storage behind `url`, safe to open from several processes at once.
+
+    Optuna creates an RDB storage's tables on first open, and two processes doing that together
+    fail with "table ... already exists" (optuna/optuna#1092, #4621: a calibration starting while
+    optuna-dashboard, a second worker or a test opens the same new file). The loser of that race
+    opens again: by then the tables exist and opening only reads them. SQLite waits up to 60 s on a
+    lock instead of failing at once."""
+    import optuna
+    import sqlalchemy.exc
     if url.startswith("journal:"):
         from optuna.storages.journal import JournalFileBackend, JournalStorage
         return JournalStorage(JournalFileBackend(url[len("journal:"):]))
-    return url
+    engine = {"connect_args": {"timeout": 60}} if url.startswith("sqlite:") else None
+    for attempt in range(SCHEMA_ATTEMPTS):
+        try:
+            return optuna.storages.RDBStorage(url, engine_kwargs=engine)
+        except sqlalchemy.exc.DBAPIError:  # OperationalError / IntegrityError / ProgrammingError by dialect
+            if attempt == SCHEMA_ATTEMPTS - 1:
+                raise
+            time.sleep(0.05 * (attempt + 1))
 
 
 @dataclass
@@ -118,7 +138,7 @@ class OptunaCalibration(CalibrationMethod):
         self.out.mkdir(parents=True, exist_ok=True)
         url = storage_url(self.study)
         name = optuna_study_name(self.study)
-        storage = _storage(url)
+        storage = open_storage(url)
         existing = len(optuna.create_study(study_name=name, storage=storage, load_if_exists=True,
                                            direction="minimize").trials)
         # the sampler's seed moves on with the history: a resumed calibration must not propose again

@@ -288,16 +288,16 @@ def _optuna_trials(record: StudyRecord):
     if record.method != "optuna":
         return None, None
     import optuna
-    from ..calibrate.optuna_search import optuna_study_name, storage_url
+    from ..calibrate.optuna_search import open_storage, optuna_study_name, storage_url
     url = storage_url(record.study)
-    if url.startswith("journal:"):
-        return None, None  # a shared journal: read it with optuna itself
-    if url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).is_file():
-        return None, None  # not calibrated yet: do not create an empty database
+    for prefix in ("sqlite:///", "journal:"):  # not calibrated yet: do not create an empty storage
+        if url.startswith(prefix) and not Path(url[len(prefix):]).is_file():
+            return None, None
+    storage = open_storage(url)
     name = optuna_study_name(record.study)
-    if name not in optuna.get_all_study_names(url):
+    if name not in optuna.get_all_study_names(storage):
         return None, None
-    study = optuna.load_study(study_name=name, storage=url)
+    study = optuna.load_study(study_name=name, storage=storage)
     trials = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None]
     return study, trials
 
