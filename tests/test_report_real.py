@@ -175,6 +175,20 @@ def test_report_of_an_uncalibrated_heap_compares_it_and_renders_the_heap(tmp_pat
     seen = look_at(folder / "report.html", tmp_path / "report-heap.png", height_px=4000)
     assert seen["loaded"] == seen["total"] == len(out["figures"]), seen
 
+    again = json.loads(demcal("report", str(study), "--json", "--quiet", check=True).stdout)
+    assert again["solver_runs"] == 0 and again["notes"] == [], again
+    # an edited test makes other runs: the comparison on disk no longer holds and is made again
+    toml = study / "study.toml"
+    toml.write_text(toml.read_text().replace("lift_speed_m_s = 0.05", "lift_speed_m_s = 0.08"))
+    edited = json.loads(demcal("report", str(study), "--json", "--quiet", check=True).stdout)
+    assert edited["solver_runs"] == 3 and "runs changed" in " ".join(edited["notes"]), edited
+    comparison = json.loads((study / "diagnosis" / "compare.json").read_text())
+    from demcal.runs.store import Store
+    angles = [Store(study / "runs").load(key).responses["angle_of_repose_deg"] for key in comparison["run_keys"]]
+    assert all(Store(study / "runs").load(key).spec.conds["lift_speed_m_s"] == 0.08 for key in comparison["run_keys"])
+    assert comparison["elements"][0]["simulated"] == pytest.approx(np.mean(angles))
+    assert "made again" in (folder / "report.html").read_text()
+
 
 def test_report_without_runs_reads_only_what_is_on_disk(tmp_path):
     study = write_study(tmp_path / "fresh", STUDY.replace(

@@ -594,3 +594,10 @@ def test_yade_bonds_in_parallel_with_the_contacts_stiffen_the_beam_and_keep_its_
     print(f"bending slope: bonds replace contacts {k_replace:.3g} N/mm, in parallel {k_parallel:.3g} N/mm")
     assert k_parallel > 1.3 * k_replace
     assert 0.9 < parallel.responses["quasi_static_ratio"] < 1.11
+
+
+def test_liggghts_version_probe_reads_the_version_and_leaves_no_log_behind(tmp_path, monkeypatch):
+    from demcal.solvers.liggghts import _version
+    monkeypatch.chdir(tmp_path)  # LIGGGHTS writes log.liggghts into the working folder unless told not to
+    assert _version.__wrapped__("liggghts").startswith("LIGGGHTS-PUBLIC")
+    assert list(tmp_path.iterdir()) == []

@@ -115,6 +115,25 @@ def where_it_fails(rows: list[dict], study: Study) -> list[dict]:
              "conditions": varying.get(r["test"], {})} for r in bad]
 
 
+def run_keys(runs: dict) -> list[str]:
+    """The content hashes of the runs behind a comparison: another key means another run (a changed
+    template, study file, calibrated point or solver version), so the comparison no longer holds."""
+    return sorted(r.key for got in runs.values() for r in got)
+
+
+def stale_reason(comparison: dict, study: Study, runs: dict) -> str | None:
+    """Why a written comparison no longer describes this version, or None. `runs`: the runs of the
+    comparison's point and seeds as the study makes them now."""
+    point, _ = calibrated_point(study)
+    if {k: float(v) for k, v in comparison.get("parameters", {}).items()} != point:
+        return "its parameter values changed since it was written (a new calibration or an edited study file)"
+    if "run_keys" not in comparison:
+        return "it was written without its run keys (an older demcal), so it cannot be checked"
+    if comparison["run_keys"] != run_keys(runs):
+        return "its runs changed since it was written (a template, the study file or the solver version)"
+    return None
+
+
 def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet: bool = False,
             evaluator: Evaluator | None = None, write: bool = True) -> dict:
     evaluator = evaluator or Evaluator(workers, quiet)
@@ -130,7 +149,7 @@ def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet
               "seeds": seeds, "elements": rows, "totals": weighted_error(rows),
               "curves": _curve_summaries(study, runs, rows), "trends": _trends(study, rows),
               "where_it_fails": where_it_fails(rows, study), "failures": failures_of(runs),
-              "runs": vars(evaluator.count)}
+              "runs": vars(evaluator.count), "run_keys": run_keys(runs)}
     assumed = sorted({r["element"].split("[")[0] for r in rows if r["std_assumed"]})
     result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
                        if assumed else [])

@@ -150,7 +150,9 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
                      f"[{html.escape(', '.join(study.model.effects))}], {len(record.versions)} version(s)",
                      f"tests: {html.escape(', '.join(f'{t.name} ({t.geometry}, {t.solver})' for t in study.tests.values()))}",
                      f"solver runs started for this report: {record.solver_runs} (the rest came from the store)"]
+    summary_lines += [html.escape(note) for note in record.notes]
     page = folder / "report.html"
     atomic_write_text(page, page_html(f"demcal report: {study.name}", summary_lines, sections))
     return {"report": str(page), "figures": [f.name for f in w.figures], "tables": w.tables,
-            "vtk": sorted(p.name for p in folder.glob("*.vtp")), "solver_runs": record.solver_runs}
+            "vtk": sorted(p.name for p in folder.glob("*.vtp")), "solver_runs": record.solver_runs,
+            "notes": record.notes}

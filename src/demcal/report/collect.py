@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..diagnosis.compare import compare
+from ..diagnosis.compare import compare, stale_reason
 from ..diagnosis.elements import Evaluator
 from ..runs.store import RunResult
 from ..study import Study
@@ -48,6 +48,7 @@ class StudyRecord:
     diagnosis: dict | None  # the newest version's diagnosis (add-effect archives it with its version)
     diagnosis_version: int | None = None
     solver_runs: int = 0  # runs the report itself started
+    notes: list[str] = field(default_factory=list)  # what the report did that the reader should know
 
     def table(self, name: str) -> pd.DataFrame | None:
         return _csv(self.calibration_dir / f"{name}.csv")
@@ -67,7 +68,7 @@ class StudyRecord:
 
 def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> StudyRecord:
     evaluator = Evaluator(workers, quiet, limit_failures=False)
-    versions = []
+    versions, notes = [], []
     for number in range(1, current_version(study.folder) + 1):
         version_study = study if number == current_version(study.folder) else load_version(study.folder, number)
         path = version_study.outputs / "diagnosis" / "compare.json"
@@ -76,9 +77,13 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
             comparison = compare(version_study, evaluator=evaluator, quiet=quiet)
         version = Version(number, version_study, comparison)
         if comparison is not None and runs:
-            point = {k: float(v) for k, v in comparison["parameters"].items()}
-            (version.runs,) = evaluator.run([(version_study, point, list(version_study.tests))],
-                                            comparison["seeds"], label=f"report v{number}")
+            version.runs = _comparison_runs(evaluator, version_study, comparison, f"report v{number}")
+            why = stale_reason(comparison, version_study, version.runs)
+            if why:  # made again, through the store: the z-scores must belong to the runs drawn
+                version.comparison = compare(version_study, replicates=len(comparison["seeds"]),
+                                             evaluator=evaluator, quiet=quiet)
+                version.runs = _comparison_runs(evaluator, version_study, version.comparison, f"report v{number}")
+                notes.append(f"v{number}: diagnosis/compare.json was made again because {why}")
         versions.append(version)
     calibration_dir = study.outputs / "calibration"
     diagnosis, diagnosis_version = None, None
@@ -88,4 +93,10 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
             diagnosis_version = version.number
             break
     return StudyRecord(study, versions, _json(calibration_dir / "summary.json"), calibration_dir, diagnosis,
-                       diagnosis_version, solver_runs=evaluator.count.started)
+                       diagnosis_version, solver_runs=evaluator.count.started, notes=notes)
+
+
+def _comparison_runs(evaluator: Evaluator, study: Study, comparison: dict, label: str) -> dict[str, list[RunResult]]:
+    point = {k: float(v) for k, v in comparison["parameters"].items()}
+    (runs,) = evaluator.run([(study, point, list(study.tests))], comparison["seeds"], label=label)
+    return runs

@@ -27,8 +27,8 @@ _ERROR = re.compile(r"^(ERROR|ERROR on proc \d+)\b.*$", re.MULTILINE)
 
 @functools.lru_cache(maxsize=None)
 def _version(executable: str) -> str:
-    try:
-        out = subprocess.run([executable, "-h"], capture_output=True, text=True, timeout=60,
+    try:  # -log none: the probe leaves no log.liggghts in the user's working folder
+        out = subprocess.run([executable, "-log", "none", "-h"], capture_output=True, text=True, timeout=60,
                              stdin=subprocess.DEVNULL).stdout
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"unavailable ({exc.__class__.__name__})"
