@@ -92,7 +92,7 @@ def test_hidden_rolling_resistance_is_found_added_and_the_error_falls(tmp_path):
     # the report shows the diagnosis of v1 and the ladder, and both versions' z-scores; all from the store
     from browser import look_at
     report = run_json("report", str(study))
-    assert report["solver_runs"] == 0
+    assert report["solver_runs"] == 0 and report["notes"] == [], report  # both comparisons still hold
     assert {"zscores", "parity", "diagnosis_candidates", "ladder", "render_heap_v2"} <= set(report["figures"])
     assert {"ladder", "diagnosis_candidates", "comparison_v1", "comparison_v2"} <= set(report["tables"])
     seen = look_at(study / "report" / "report.html", tmp_path / "report-diagnosis.png", height_px=6000)

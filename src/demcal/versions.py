@@ -175,12 +175,14 @@ def ladder_row(version: int, study: Study, comparison: dict) -> dict:
 
 def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet: bool = False) -> dict:
     """Each version with its effects, calibrated parameters, errors, AIC/BIC and solver runs. A version
-    without a comparison is compared now (from the store where its runs exist)."""
-    from .diagnosis.compare import compare
+    without a comparison, or whose comparison's runs changed, is compared now (from the store where
+    its runs exist)."""
+    from .diagnosis.compare import current_comparison
+    from .diagnosis.elements import Evaluator
+    evaluator = Evaluator(workers, quiet)
     rows = []
     for version in range(1, current_version(folder) + 1):
         study = load_version(folder, version)
-        path = study.outputs / "diagnosis" / "compare.json"
-        result = json.loads(path.read_text()) if path.is_file() else compare(study, replicates, workers, quiet)
+        result, _, _ = current_comparison(study, evaluator, replicates, quiet, label=f"ladder v{version}")
         rows.append(ladder_row(version, study, result))
     return {"study": folder.name, "versions": rows}

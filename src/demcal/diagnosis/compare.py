@@ -8,6 +8,7 @@ every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -156,6 +157,32 @@ def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet
     if write:
         write_result(study, "compare", result, compare_markdown(result))
     return result
+
+
+def comparison_runs(evaluator: Evaluator, study: Study, comparison: dict, label: str = "compare") -> dict:
+    """The runs of a comparison's point and seeds as the study makes them now (from the store when the
+    comparison's own runs still hold), per test in seed order."""
+    point = {k: float(v) for k, v in comparison["parameters"].items()}
+    (runs,) = evaluator.run([(study, point, list(study.tests))], comparison["seeds"], label=label)
+    return runs
+
+
+def current_comparison(study: Study, evaluator: Evaluator, replicates: int = 3, quiet: bool = False,
+                       label: str = "compare") -> tuple[dict, dict, str | None]:
+    """This version's comparison: its diagnosis/compare.json while the runs behind it are still the
+    study's, else made (again) now through the store. Returns the comparison, its runs and why the
+    one on disk was made again (None when it held or there was none)."""
+    path = study.outputs / "diagnosis" / "compare.json"
+    why = None
+    if path.is_file():
+        comparison = json.loads(path.read_text())
+        runs = comparison_runs(evaluator, study, comparison, label)
+        why = stale_reason(comparison, study, runs)
+        if why is None:
+            return comparison, runs, None
+        replicates = len(comparison["seeds"])
+    comparison = compare(study, replicates, evaluator=evaluator, quiet=quiet)
+    return comparison, comparison_runs(evaluator, study, comparison, label), why
 
 
 def compare_markdown(result: dict) -> str:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..diagnosis.compare import compare, stale_reason
+from ..diagnosis.compare import current_comparison
 from ..diagnosis.elements import Evaluator
 from ..runs.store import RunResult
 from ..study import Study
@@ -72,19 +72,15 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
     for number in range(1, current_version(study.folder) + 1):
         version_study = study if number == current_version(study.folder) else load_version(study.folder, number)
         path = version_study.outputs / "diagnosis" / "compare.json"
-        comparison = _json(path)
-        if comparison is None and runs:
-            comparison = compare(version_study, evaluator=evaluator, quiet=quiet)
-        version = Version(number, version_study, comparison)
-        if comparison is not None and runs:
-            version.runs = _comparison_runs(evaluator, version_study, comparison, f"report v{number}")
-            why = stale_reason(comparison, version_study, version.runs)
-            if why:  # made again, through the store: the z-scores must belong to the runs drawn
-                version.comparison = compare(version_study, replicates=len(comparison["seeds"]),
-                                             evaluator=evaluator, quiet=quiet)
-                version.runs = _comparison_runs(evaluator, version_study, version.comparison, f"report v{number}")
-                notes.append(f"v{number}: diagnosis/compare.json was made again because {why}")
-        versions.append(version)
+        if not runs:
+            versions.append(Version(number, version_study, _json(path)))
+            continue
+        # the z-scores must belong to the runs drawn: a comparison whose runs changed is made again
+        comparison, version_runs, why = current_comparison(version_study, evaluator, quiet=quiet,
+                                                           label=f"report v{number}")
+        if why:
+            notes.append(f"v{number}: diagnosis/compare.json was made again because {why}")
+        versions.append(Version(number, version_study, comparison, version_runs))
     calibration_dir = study.outputs / "calibration"
     diagnosis, diagnosis_version = None, None
     for version in reversed(versions):
@@ -95,8 +91,3 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
     return StudyRecord(study, versions, _json(calibration_dir / "summary.json"), calibration_dir, diagnosis,
                        diagnosis_version, solver_runs=evaluator.count.started, notes=notes)
 
-
-def _comparison_runs(evaluator: Evaluator, study: Study, comparison: dict, label: str) -> dict[str, list[RunResult]]:
-    point = {k: float(v) for k, v in comparison["parameters"].items()}
-    (runs,) = evaluator.run([(study, point, list(study.tests))], comparison["seeds"], label=label)
-    return runs
