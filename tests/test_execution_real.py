@@ -87,10 +87,11 @@ def test_sigkill_of_a_batch_loses_no_run_and_the_resume_repeats_none(tmp_path):
     store = study / "runs"
     process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "batch", str(study), "--table", str(table),
                                 "--workers", "1", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # a wait for a state, not a time limit: a slow machine only waits longer
     # kill while a run is under way (its claim exists) and at least two have completed
-    while time.monotonic() < deadline and not (len(list(store.glob("*/result.json"))) >= 2
-                                               and list(store.glob("*.claim"))):
+    def ready() -> bool:
+        return len(list(store.glob("*/result.json"))) >= 2 and bool(list(store.glob("*.claim")))
+    while time.monotonic() < deadline and process.poll() is None and not ready():
         time.sleep(0.02)
     assert process.poll() is None, process.stderr.read().decode()
     process.send_signal(signal.SIGKILL)

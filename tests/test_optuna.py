@@ -127,9 +127,9 @@ def test_a_killed_optuna_calibration_resumes_from_its_storage(tmp_path):
     db = study / "calibration" / "optuna.db"
     process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "calibrate", str(study), "--quiet", "--workers", "1"],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # a wait for a state, not a time limit: a slow machine only waits longer
     completed = 0
-    while time.monotonic() < deadline and completed < 6:
+    while time.monotonic() < deadline and completed < 6 and process.poll() is None:
         time.sleep(0.2)
         if db.is_file():
             try:

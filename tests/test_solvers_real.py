@@ -537,7 +537,7 @@ def test_sigterm_stops_the_solver_and_keeps_completed_runs(repose_study):
     process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "run", str(repose_study), "--test", "repose",
                                 "--seed", "9"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     runs = repose_study / "runs"
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # a wait for a state, not a time limit
     while time.monotonic() < deadline and len([p for p in runs.iterdir() if p.is_dir()]) < 2:
         time.sleep(0.2)
     time.sleep(1.0)  # the solver is running now
