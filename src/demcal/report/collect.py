@@ -1,8 +1,9 @@
 """What a study has done, read back for the report: its model versions, each version's comparison with
 the runs behind it, the calibration outputs of the current version and the diagnosis.
 
-Solver runs: the comparison of a version that has none on disk is made now, through the store (every
-run the calibration or an earlier comparison made is reused; `runs=False` reads only what is on disk)."""
+Solver runs: the comparison of a version that has none on disk, or whose runs are no longer the
+study's (compare.json keeps their keys), is made now, through the store (every run the calibration or
+an earlier comparison made is reused; `runs=False` reads only what is on disk)."""
 from __future__ import annotations
 
 import json
@@ -90,4 +91,3 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
             break
     return StudyRecord(study, versions, _json(calibration_dir / "summary.json"), calibration_dir, diagnosis,
                        diagnosis_version, solver_runs=evaluator.count.started, notes=notes)
-
