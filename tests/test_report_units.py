@@ -36,3 +36,18 @@ def test_page_is_one_file_without_outside_references():
     text = page_html("t", ["line"], [Section("s", "intro", [table_html(frame)])])
     assert "x&lt;y" in text and "None" not in text
     assert "http" not in text and "<link" not in text and "src=\"" not in text.replace("src=\"data:", "")
+
+
+def test_parameter_importances_are_reproducible_and_rank_what_matters():
+    import numpy as np
+    import optuna
+    from demcal.report.figures import IMPORTANCE_SEEDS, parameter_importances
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=4))
+    study.optimize(lambda t: (t.suggest_float("matters", 0, 1) - 0.3) ** 2 + 1e-4 * t.suggest_float("barely", 0, 1),
+                   n_trials=40)
+    first, again = parameter_importances(study), parameter_importances(study)
+    assert set(first) == {"matters", "barely"} and all(len(v) == len(IMPORTANCE_SEEDS) for v in first.values())
+    assert all(np.array_equal(first[k], again[k]) for k in first)  # the same figure on every report
+    assert first["matters"].min() > 0.9 > 0.1 > first["barely"].max()
+    assert np.allclose(first["matters"] + first["barely"], 1.0)

@@ -302,6 +302,21 @@ def _optuna_trials(record: StudyRecord):
     return study, trials
 
 
+IMPORTANCE_SEEDS = (0, 1, 2, 3, 4)  # fANOVA forests: the figure is the same on every report
+
+
+def parameter_importances(study) -> dict[str, np.ndarray]:
+    """Optuna's fANOVA importance of each parameter, once per forest seed in IMPORTANCE_SEEDS.
+
+    The forest is random: unseeded, two reports of one study ranked its parameters differently. Fixed
+    seeds make the figure reproducible, and their spread shows how firm the ranking is on this many
+    trials."""
+    from optuna.importance import FanovaImportanceEvaluator, get_param_importances
+    by_seed = [get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed))
+               for seed in IMPORTANCE_SEEDS]
+    return {k: np.array([imp[k] for imp in by_seed]) for k in by_seed[0]}
+
+
 def optimisation_figures(record: StudyRecord, folder: Path) -> list[Figure]:
     study, trials = _optuna_trials(record)
     if not trials:
@@ -347,20 +362,28 @@ def optimisation_figures(record: StudyRecord, folder: Path) -> list[Figure]:
         "Every trial as a line through its parameter values, coloured by its objective (the thesis's "
         "figure 4.24): the best trials (yellow) show where the parameters are pinned down.")))
     if len(trials) >= 4 and len(names) >= 2:
-        import optuna
         try:
-            importances = optuna.importance.get_param_importances(study)
+            values = parameter_importances(study)
         except (RuntimeError, ValueError) as exc:  # too few distinct trials for the forest
-            importances = {}
+            values = {}
             print(f"report: parameter importances skipped: {exc}")
-        if importances:
-            fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(importances) + 1.4))
-            items = sorted(importances.items(), key=lambda kv: kv[1])
-            ax.barh([_short(k) for k, _ in items], [v for _, v in items], color="tab:green")
-            ax.set_xlabel("importance (Optuna fANOVA, sums to 1)")
+        if values:
+            items = sorted(values.items(), key=lambda kv: kv[1].mean())
+            means = np.array([v.mean() for _, v in items])
+            spread = np.array([[m - v.min() for (_, v), m in zip(items, means)],
+                               [v.max() - m for (_, v), m in zip(items, means)]])
+            fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(items) + 1.4))
+            ax.barh([_short(k) for k, _ in items], means, xerr=spread, color="tab:green", capsize=3)
+            for y, (m, top) in enumerate(zip(means, means + spread[1])):
+                ax.text(top, y, f"  {m:.2f}", va="center", fontsize=7)
+            ax.set_xlim(0, 1.15 * float((means + spread[1]).max()))
+            ax.set_xlabel(f"importance (fANOVA, sums to 1): mean of {len(IMPORTANCE_SEEDS)} forest seeds, min-max",
+                          fontsize=8)
             out.append(_save(fig, folder, Figure(
                 "optimisation", "optuna_importance", "Parameter importances",
-                "How much of the objective's variation over the trials each parameter explains (fANOVA).")))
+                f"How much of the objective's variation over the {len(trials)} trials each parameter explains "
+                f"(fANOVA). The forest is random: bars are the mean over seeds {IMPORTANCE_SEEDS[0]}-"
+                f"{IMPORTANCE_SEEDS[-1]}, whiskers their range; wide whiskers mean too few trials to rank.")))
     return out
 
 
