@@ -8,7 +8,8 @@ the same store), `demcal compare` (every test, including the validation tests th
 then `demcal report`. Prints per study the wall time, the solver runs started, and the figures the
 studies' READMEs quote (from calibration/summary.json and diagnosis/compare.json), so the READMEs'
 tables can be checked against a fresh run. --fresh deletes the study's runs and outputs first (from an
-empty store: the wall time is the real cost); without it the store is reused.
+empty store: the wall time is the real cost); without it the store is reused. The results go to
+benchmarks/example_studies_<mode>.json: a run of some studies replaces their entries, keeps the rest.
 """
 from __future__ import annotations
 
@@ -97,8 +98,12 @@ def main() -> None:
         print(f"  total {result['wall_s']:.0f} s wall, {result['solver_runs_started']} solver runs started; "
               f"report {result['report']} ({result['figures']} figures)", flush=True)
     out = ROOT / "benchmarks" / f"example_studies_{args.mode}.json"
-    out.write_text(json.dumps(results, indent=2, default=float))
-    print(f"written {out}")
+    # a run of some studies replaces their entries and keeps the others' from earlier runs
+    earlier = json.loads(out.read_text()) if out.is_file() else []
+    ran = {r["study"] for r in results}
+    merged = [r for r in earlier if r["study"] not in ran] + results
+    out.write_text(json.dumps(sorted(merged, key=lambda r: r["study"]), indent=2, default=float))
+    print(f"written {out} ({len(merged)} studies)")
 
 
 if __name__ == "__main__":
