@@ -308,9 +308,9 @@ IMPORTANCE_SEEDS = (0, 1, 2, 3, 4)  # fANOVA forests: the figure is the same on 
 def parameter_importances(study) -> dict[str, np.ndarray]:
     """Optuna's fANOVA importance of each parameter, once per forest seed in IMPORTANCE_SEEDS.
 
-    The forest is random: unseeded, two reports of one study ranked its parameters differently. Fixed
-    seeds make the figure reproducible, and their spread shows how firm the ranking is on this many
-    trials."""
+    The forest is random: unseeded, the cemented-sand trials gave shear strength 0.49 / normal
+    strength 0.01 in one report and 0.36 / 0.23 with seed 0. Fixed seeds make the figure reproducible,
+    and their spread shows how firm the ranking is on this many trials."""
     from optuna.importance import FanovaImportanceEvaluator, get_param_importances
     by_seed = [get_param_importances(study, evaluator=FanovaImportanceEvaluator(seed=seed))
                for seed in IMPORTANCE_SEEDS]
