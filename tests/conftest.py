@@ -57,6 +57,24 @@ lift_speed_m_s = 0.05
 angle_of_repose_deg = { value = 25.0, std = 1.0, n = 5 }
 """
 
+# the tiny bonded strip (1-mm spheres, 20 x 3 x 3 mm): the bending test of several test studies
+TINY_STRIP_TEST = """
+[[tests]]
+name = "bending"
+geometry = "three_point_bending"
+solver = "yade"
+timeout_s = 300
+
+[tests.conditions]
+beam_length_mm = 20.0
+beam_width_mm = 3.0
+beam_height_mm = 3.0
+span_mm = 16.0
+punch_speed_m_s = 0.02
+density_scaling = 10.0
+max_deflection_mm = 1.0
+"""
+
 BENDING_STUDY = """
 [study]
 name = "tiny-bending"
@@ -76,22 +94,7 @@ friction_pp = 0.5
 friction_pw = 0.3
 bond_normal_strength_Pa = { low = 5.0e6, high = 2.0e7 }
 bond_shear_strength_Pa = 1.0e7
-
-[[tests]]
-name = "bending"
-geometry = "three_point_bending"
-solver = "yade"
-timeout_s = 300
-
-[tests.conditions]
-beam_length_mm = 20.0
-beam_width_mm = 3.0
-beam_height_mm = 3.0
-span_mm = 16.0
-punch_speed_m_s = 0.02
-density_scaling = 10.0
-max_deflection_mm = 1.0
-
+""" + TINY_STRIP_TEST + """
 [tests.measurements]
 peak_force_N = { value = 4.0, std = 0.5, n = 30 }
 """

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from browser import look_at, non_background_fraction
-from conftest import demcal, write_study
+from conftest import TINY_STRIP_TEST, demcal, write_study
 
 STUDY = """
 [study]
@@ -64,22 +64,7 @@ steps_per_contact = 50
 
 [tests.measurements]
 restitution_velocity = { value = 0.30, std = 0.02, n = 10 }
-
-[[tests]]
-name = "bending"
-geometry = "three_point_bending"
-solver = "yade"
-timeout_s = 300
-
-[tests.conditions]
-beam_length_mm = 20.0
-beam_width_mm = 3.0
-beam_height_mm = 3.0
-span_mm = 16.0
-punch_speed_m_s = 0.02
-density_scaling = 10.0
-max_deflection_mm = 1.0
-
+""" + TINY_STRIP_TEST + """
 [tests.measurements]
 peak_force_N = { value = 6.0, std = 0.5, n = 30 }
 force_displacement = { file = "bending_curve.csv", x = "displacement_mm", y = "force_N", std = 0.5 }
