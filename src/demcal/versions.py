@@ -183,6 +183,6 @@ def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet:
     rows = []
     for version in range(1, current_version(folder) + 1):
         study = load_version(folder, version)
-        result, _, _ = current_comparison(study, evaluator, replicates, quiet, label=f"ladder v{version}")
+        result, _, _ = current_comparison(study, evaluator, replicates, label=f"ladder v{version}")
         rows.append(ladder_row(version, study, result))
     return {"study": folder.name, "versions": rows}

@@ -137,11 +137,21 @@ def stale_reason(comparison: dict, study: Study, runs: dict) -> str | None:
 
 def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet: bool = False,
             evaluator: Evaluator | None = None, write: bool = True) -> dict:
-    evaluator = evaluator or Evaluator(workers, quiet)
+    return _compare(study, replicates, evaluator or Evaluator(workers, quiet), write)[0]
+
+
+def _runs_at(evaluator: Evaluator, study: Study, point: dict[str, float], seeds: list[int], label: str) -> dict:
+    (runs,) = evaluator.run([(study, point, list(study.tests))], seeds, label=label)
+    return runs
+
+
+def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
+             label: str = "compare") -> tuple[dict, dict]:
+    """The comparison and the runs behind it (test -> runs in seed order)."""
     point, source = calibrated_point(study)
     items = elements(study)
     seeds = comparison_seeds(max(2, replicates))
-    (runs,) = evaluator.run([(study, point, list(study.tests))], seeds, label="compare")
+    runs = _runs_at(evaluator, study, point, seeds, label)
     values = values_by_element(runs, items)
     rows = [element_row(e, values[e.name]) for e in items]
     result = {"study": study.name, "effects": list(study.model.effects), "parameters": point,
@@ -156,18 +166,17 @@ def compare(study: Study, replicates: int = 3, workers: int | None = None, quiet
                        if assumed else [])
     if write:
         write_result(study, "compare", result, compare_markdown(result))
-    return result
+    return result, runs
 
 
 def comparison_runs(evaluator: Evaluator, study: Study, comparison: dict, label: str = "compare") -> dict:
     """The runs of a comparison's point and seeds as the study makes them now (from the store when the
     comparison's own runs still hold), per test in seed order."""
     point = {k: float(v) for k, v in comparison["parameters"].items()}
-    (runs,) = evaluator.run([(study, point, list(study.tests))], comparison["seeds"], label=label)
-    return runs
+    return _runs_at(evaluator, study, point, comparison["seeds"], label)
 
 
-def current_comparison(study: Study, evaluator: Evaluator, replicates: int = 3, quiet: bool = False,
+def current_comparison(study: Study, evaluator: Evaluator, replicates: int = 3,
                        label: str = "compare") -> tuple[dict, dict, str | None]:
     """This version's comparison: its diagnosis/compare.json while the runs behind it are still the
     study's, else made (again) now through the store. Returns the comparison, its runs and why the
@@ -181,8 +190,8 @@ def current_comparison(study: Study, evaluator: Evaluator, replicates: int = 3, 
         if why is None:
             return comparison, runs, None
         replicates = len(comparison["seeds"])
-    comparison = compare(study, replicates, evaluator=evaluator, quiet=quiet)
-    return comparison, comparison_runs(evaluator, study, comparison, label), why
+    comparison, runs = _compare(study, replicates, evaluator, write=True, label=label)
+    return comparison, runs, why
 
 
 def compare_markdown(result: dict) -> str:

@@ -77,8 +77,7 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
             versions.append(Version(number, version_study, _json(path)))
             continue
         # the z-scores must belong to the runs drawn: a comparison whose runs changed is made again
-        comparison, version_runs, why = current_comparison(version_study, evaluator, quiet=quiet,
-                                                           label=f"report v{number}")
+        comparison, version_runs, why = current_comparison(version_study, evaluator, label=f"report v{number}")
         if why:
             notes.append(f"v{number}: diagnosis/compare.json was made again because {why}")
         versions.append(Version(number, version_study, comparison, version_runs))
