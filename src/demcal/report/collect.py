@@ -70,8 +70,9 @@ class StudyRecord:
 def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> StudyRecord:
     evaluator = Evaluator(workers, quiet, limit_failures=False)
     versions, notes = [], []
-    for number in range(1, current_version(study.folder) + 1):
-        version_study = study if number == current_version(study.folder) else load_version(study.folder, number)
+    newest = current_version(study.folder)
+    for number in range(1, newest + 1):
+        version_study = study if number == newest else load_version(study.folder, number)
         path = version_study.outputs / "diagnosis" / "compare.json"
         if not runs:
             versions.append(Version(number, version_study, _json(path)))
