@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from demcal.diagnosis.compare import _trends, element_row, weighted_error
-from demcal.diagnosis.diagnose import _analyse, candidate_effects, separating_geometries
-from demcal.diagnosis.elements import Element
+from demcal.diagnosis.diagnose import analyse, candidate_effects, separating_geometries
+from demcal.diagnosis.probes import MAGNITUDES, Probe
+from demcal.diagnosis.refit import Evaluation, Hypothesis, propose, usable_magnitudes
+from demcal.diagnosis.elements import Element, elements
 from demcal.diagnosis.sensitivity import Sensitivity, Unknown, linear_fit
 from demcal.responses.curves import regions
 from demcal.study import load
@@ -54,52 +56,105 @@ def test_linear_fit_respects_bounds_a_candidate_cannot_go_below_off():
     assert trusted.step[0] == pytest.approx(0.25)
 
 
-def _sensitivity(residual, columns: dict[str, list[float]], se: float = 0.01) -> tuple:
-    items = [Element("t", f"o{i}", 0.0, 1.0, "1") for i in range(len(residual))]
-    unknowns = [Unknown("friction_pp", 0.0, -1.0, 1.0, 0.2, factor=None, off=0.0, high=1.0)]
-    unknowns += [Unknown(f"{effect}_p", 0.0, 0.0, 1.0, 0.25, off=0.0, high=1.0, effect=effect)
-                 for effect in columns if effect != "friction_pp"]
-    jac = np.array([columns[k] for k in columns], float).T
-    sens = Sensitivity(items, unknowns, {}, np.array(residual, float), np.zeros(len(residual)),
-                       np.ones(len(residual)), jac, np.full(jac.shape, se), [])
-    cand = {u.effect: [u] for u in unknowns[1:]}
-    return sens, unknowns[:1], cand
+TWO_HEAPS = (DEMO.replace('name = "incline"', 'name = "heap_big"')
+             .replace('geometry = "inclined_plane"', 'geometry = "angle_of_repose"')
+             .replace("angle_step_deg = 0.5\nmax_angle_deg = 35.0", "particle_count = 800\ncylinder_radius_mm = 20.0")
+             .replace("sliding_onset_angle_deg = { value = 22.65, std = 0.5, n = 5 }\n"
+                      "rolling_onset_angle_deg = { value = 6.36, std = 0.5, n = 5 }",
+                      "angle_of_repose_deg = { value = 20.0, std = 1.0, n = 5 }").split("[calibration]")[0])
 
 
-class _Study:  # what _analyse reads of a study
-    name = "unit"
-    model = type("M", (), {"effects": ()})()
-    tests = {}
+def _case(tmp_path, residual_deg, refits: dict[str, tuple[float, list[float]]], probes: dict[str, list[list[float]]],
+          sim_std=0.5, baseline_refit=None):
+    """A two-heap study (heap: small cylinder, heap_big: large) with given residuals (deg, std 1), the
+    refits' measured z per hypothesis (magnitude, z) and each candidate's probe shifts per magnitude (deg)."""
+    study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
+    items = elements(study)
+    assert [e.name for e in items] == ["heap.angle_of_repose_deg", "heap_big.angle_of_repose_deg"]
+    sigma = np.sqrt(1.0 + sim_std**2) * np.ones(2)
+    measured = np.array([e.measured for e in items])
+    mean = measured + np.array(residual_deg)
+    cal = [Unknown("friction_pp", 0.0, -1.0, 1.0, 0.2)]
+    sens = Sensitivity(items, cal, {e.name: np.zeros(3) for e in items}, mean, np.full(2, sim_std), sigma,
+                       np.array([[1.0], [1.0]]), np.full((2, 1), 0.05), [])
+    base_z = np.array(residual_deg) / sigma if baseline_refit is None else np.array(baseline_refit)
+    hyps = [Hypothesis("baseline", None, [Evaluation(np.zeros(1), np.zeros(0), base_z, mean, base_z,
+                                                     float(np.sum(base_z**2)))])]
+    for effect, shifts in probes.items():
+        probe = Probe(effect, ["p"], np.array([0.0, *MAGNITUDES]), np.array([[[0.0, 0.0], *shifts]]),
+                      np.full((1, 4, 2), 0.1), [])
+        a, z = refits[effect]
+        z = np.array(z)
+        hyps.append(Hypothesis(effect, probe, [Evaluation(np.zeros(1), np.array([a]), z, mean, z, float(np.sum(z**2)))]))
+    return analyse(study, sens, cal, hyps, items)
 
 
-def test_ranking_noise_and_indistinguishable_candidates():
-    # o0 and o1 fail; friction moves o2 only; cohesion and rolling both raise o0 and o1 (parallel);
-    # size_distribution moves o2, which is already fine
-    sens, cal, cand = _sensitivity([-6.0, -4.0, 0.5], {
-        "friction_pp": [0.0, 0.0, 1.0], "cohesion": [6.0, 4.0, 0.0], "rolling_resistance": [5.9, 4.1, 0.0],
-        "size_distribution": [0.0, 0.0, -1.0]})
-    d = _analyse(_Study(), sens, cal, cand, {})
-    ranked = [c["effect"] for c in d["candidates"]]
-    assert set(ranked[:2]) == {"cohesion", "rolling_resistance"} and ranked[2] == "size_distribution"
-    assert d["candidates"][0]["beyond_noise"] and not d["candidates"][2]["beyond_noise"]
-    assert d["candidates"][0]["fixes"] == ["t.o0", "t.o1"]
-    assert [sorted(p["effects"]) for p in d["indistinguishable"]] == [["cohesion", "rolling_resistance"]]
-    assert "cannot be told apart" in d["verdict"]
+def test_a_candidate_with_the_wrong_trend_is_not_the_answer(tmp_path):
+    # small heap 8 deg too flat, large 4: cohesion steepens the small one more, rolling resistance the large one
+    d = _case(tmp_path, [-8.0, -4.0], {"cohesion": (1.0, [0.3, -0.4]), "rolling_resistance": (1.0, [-1.0, 0.5])},
+              {"cohesion": [[0.5, 0.2], [2.0, 1.0], [8.0, 4.0]],
+               "rolling_resistance": [[1.0, 1.5], [2.5, 3.5], [4.0, 5.5]]})
+    by = {c["effect"]: c for c in d["candidates"]}
+    assert by["rolling_resistance"]["beyond_noise"] and not by["rolling_resistance"]["matches_trends"]
+    assert by["cohesion"]["matches_trends"] and [c["effect"] for c in d["candidates"]][0] == "cohesion"
+    assert d["verdict_kind"] == "missing" and "Most likely missing: cohesion" in d["verdict"]
+    assert "explains only part" not in d["verdict"]
+    (t,) = by["cohesion"]["trends"]
+    assert t["seen"] == pytest.approx(4.0) and t["produced"] == pytest.approx(-4.0) and t["significant"]
 
 
-def test_within_noise_says_nothing_is_missing():
-    sens, cal, cand = _sensitivity([0.8, -1.1, 0.4], {
-        "friction_pp": [0.0, 0.0, 1.0], "cohesion": [1.0, 0.5, 0.0], "rolling_resistance": [0.0, -1.0, 0.0]})
-    d = _analyse(_Study(), sens, cal, cand, {})
-    assert d["within_noise"] and not any(c["beyond_noise"] for c in d["candidates"])
-    assert "nothing is missing" in d["verdict"]
+def test_a_candidate_that_leaves_a_misfit_beyond_noise_is_said_to_explain_only_part(tmp_path):
+    d = _case(tmp_path, [-8.0, -4.0], {"cohesion": (1.0, [-3.0, -2.5])}, {"cohesion": [[0.5, 0.2], [2.0, 1.0], [4, 2]]})
+    assert d["verdict_kind"] == "missing" and "explains only part" in d["verdict"], d["verdict"]
 
 
-def test_a_noisy_sensitivity_is_not_beyond_noise():
-    sens, cal, cand = _sensitivity([-6.0, 0.0, 0.0], {"friction_pp": [0.0, 0.0, 1.0], "cohesion": [6.0, 0.0, 0.0]},
-                                   se=10.0)  # a large effect, but ten times its own standard error
-    d = _analyse(_Study(), sens, cal, cand, {})
-    assert not d["candidates"][0]["beyond_noise"] and d["candidates"][0]["max_sensitivity_t"] < 2.5
+def test_two_candidates_within_noise_of_each_other_cannot_be_told_apart(tmp_path):
+    d = _case(tmp_path, [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [-0.2, 0.5])},
+              {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]],
+               "rolling_resistance": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    assert d["verdict_kind"] == "indistinguishable", d["verdict"]
+    assert sorted(d["indistinguishable"][0]["effects"]) == ["cohesion", "rolling_resistance"]
+    assert "Cannot be told apart" in d["verdict"]
+
+
+def test_within_noise_says_nothing_is_missing(tmp_path):
+    d = _case(tmp_path, [0.9, -1.2], {"cohesion": (0.25, [0.5, -0.9])}, {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
+    assert d["within_noise"] and not d["candidates"][0]["beyond_noise"]
+    assert d["verdict_kind"] == "nothing" and "nothing is missing" in d["verdict"]
+
+
+def test_a_misfit_no_candidate_explains_is_outside_the_registry(tmp_path):
+    d = _case(tmp_path, [-6.0, 6.0], {"cohesion": (1.0, [-5.2, 5.4])}, {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
+    assert not d["within_noise"] and d["verdict_kind"] == "outside", d["verdict"]
+
+
+def test_a_calibration_its_own_refit_improves_is_not_converged(tmp_path):
+    d = _case(tmp_path, [-6.0, -6.0], {"cohesion": (0.0, [-0.5, -0.5])}, {"cohesion": [[0, 0], [0, 0], [0, 0]]},
+              baseline_refit=[0.2, -0.3])
+    assert not d["baseline"]["converged"] and "not at a local optimum" in d["verdict"]
+    assert d["verdict_kind"] == "nothing"
+
+
+def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():
+    # nothing until half the range, then the whole correction: a step of a quarter of the range sees nothing
+    probe = Probe("cohesion", ["k"], np.array([0.0, *MAGNITUDES]), np.array([[[0.0], [0.0], [0.5], [8.0]]]),
+                  np.zeros((1, 4, 1)), [])
+    ev = propose(np.array([-6.0]), np.zeros((1, 0)), np.array([1.0]), np.zeros(0), np.zeros(0), np.zeros(0), probe,
+                 np.zeros(1), np.zeros(0), 0.5)
+    assert ev.magnitude[0] == pytest.approx(0.5 + 0.5 * 5.5 / 7.5, abs=0.02) and ev.predicted_chi2 < 0.05
+    broken = Probe("c", ["k"], probe.magnitudes, np.array([[[0.0], [1.0], [np.nan], [2.0]]]), probe.se, [])
+    assert usable_magnitudes(broken).tolist() == [0.25]
+
+
+def test_the_refit_moves_two_parameters_of_one_effect_apart():
+    # element 0 wants +4 (only parameter 1 gives it), element 1 wants 0 (parameter 2 would spoil it)
+    shift = np.zeros((2, 4, 2))
+    shift[0, 1:, 0] = [1.0, 2.0, 4.0]
+    shift[1, 1:, :] = [[1.0, 3.0], [2.0, 6.0], [4.0, 12.0]]
+    probe = Probe("rolling_resistance", ["pp", "pw"], np.array([0.0, *MAGNITUDES]), shift, np.zeros((2, 4, 2)), [])
+    ev = propose(np.array([-4.0, 0.0]), np.zeros((2, 0)), np.ones(2), np.zeros(0), np.zeros(0), np.zeros(0), probe,
+                 np.zeros(2), np.zeros(0), 0.5)
+    assert ev.magnitude.tolist() == pytest.approx([1.0, 0.0]) and ev.predicted_chi2 < 1e-9
 
 
 def test_candidates_are_the_effects_every_test_can_run(tmp_path):
@@ -111,20 +166,19 @@ def test_candidates_are_the_effects_every_test_can_run(tmp_path):
     assert any(t.startswith("inclined_plane") for t in tests) and any(t.startswith("triaxial") for t in tests) is False
 
 
-def test_trend_across_conditions_of_one_geometry(tmp_path):
-    text = DEMO.replace('name = "incline"', 'name = "heap_big"').replace('geometry = "inclined_plane"',
-                                                                        'geometry = "angle_of_repose"')
-    text = text.replace("angle_step_deg = 0.5\nmax_angle_deg = 35.0", "particle_count = 800\ncylinder_radius_mm = 20.0")
-    text = text.replace("sliding_onset_angle_deg = { value = 22.65, std = 0.5, n = 5 }\n"
-                        "rolling_onset_angle_deg = { value = 6.36, std = 0.5, n = 5 }",
-                        "angle_of_repose_deg = { value = 20.0, std = 1.0, n = 5 }")
-    text = text.split("[calibration]")[0]
-    study = load(write_study(tmp_path / "two-heaps", text))
-    rows = [{"test": "heap", "observable": "angle_of_repose_deg", "region": "", "z": -0.5},
-            {"test": "heap_big", "observable": "angle_of_repose_deg", "region": "", "z": 3.0}]
-    (trend,) = [t for t in _trends(study, rows) if t["condition"] == "particle_count"]
-    assert trend["trend"] and trend["z_change"] == pytest.approx(3.5)
-    assert "400 -> 800" in trend["text"]
+def test_trend_across_conditions_is_judged_in_the_unit(tmp_path):
+    study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
+    items = elements(study)
+    # the small heap's measured scatter is 4x larger: z shrinks while the residual in degrees does the opposite
+    rows = [{"test": "heap", "observable": "angle_of_repose_deg", "region": "", "z": -2.0, "residual": -8.0,
+             "measured_std": 4.0, "simulated_std": 0.0, "unit": "deg"},
+            {"test": "heap_big", "observable": "angle_of_repose_deg", "region": "", "z": -4.0, "residual": -4.0,
+             "measured_std": 1.0, "simulated_std": 0.0, "unit": "deg"}]
+    (trend,) = _trends(study, rows, items)
+    assert trend["conditions"] == ["cylinder_radius_mm", "particle_count"]
+    assert trend["residual_change"] == pytest.approx(4.0) and trend["z_change"] == pytest.approx(-2.0)
+    assert trend["residual_change_sd"] == pytest.approx(math.sqrt(17.0)) and not trend["trend"]
+    assert "15 -> 20" in trend["text"] and "deg" in trend["text"]
 
 
 def test_add_effect_makes_a_new_version_and_keeps_the_old(tmp_path):
@@ -144,6 +198,9 @@ def test_add_effect_makes_a_new_version_and_keeps_the_old(tmp_path):
     assert (study.parameters["rolling_friction_pw"].low, study.parameters["rolling_friction_pw"].high) == (0.0, 0.2)
     assert study.parameters["rolling_friction_pp"].high == 0.3  # the registry's default range
     assert study.parameters["friction_pp"].start == 0.61  # continues from the previous calibration
+    # no diagnosis: the new parameters start inside their range, off the effect's "off" value (0)
+    assert study.parameters["rolling_friction_pw"].start == pytest.approx(0.05)
+    assert study.parameters["rolling_friction_pp"].start == pytest.approx(0.075)
 
 
 @pytest.mark.parametrize("args, message", [

@@ -274,16 +274,25 @@ def cmd_diagnose(args) -> int:
     if args.json:
         print(json.dumps(d, default=float))
         return EXIT_OK
+    b = d["baseline"]
     print(f"diagnose {study.name} (effects: {', '.join(d['effects']) or 'none'}): weighted error now "
           f"{d['weighted_error_now']:.3g}; failing: {', '.join(d['failing']) or 'none'}")
-    print(f"  {'rank':4s} {'effect':22s} {'error after':>11s} {'explains':>8s} {'beyond noise':>12s}  fixes")
+    print(f"  current parameters refitted (real runs): chi2 {d['chi2_now']:.4g} -> {b['chi2_best']:.4g} "
+          f"({'converged' if b['converged'] else 'NOT converged'}; {b['runs']['sensitivities']} + {b['runs']['refit']} runs)")
+    print(f"  {'rank':4s} {'effect':22s} {'error after':>11s} {'explains':>8s} {'beyond noise':>12s} {'trends':>7s} "
+          f"{'runs':>5s}  fixes")
     for k, c in enumerate(d["candidates"], 1):
-        print(f"  {k:<4d} {c['effect']:22s} {c['predicted_error_after']:11.3g} {c['fraction_explained']:8.0%} "
-              f"{'yes' if c['beyond_noise'] else 'no':>12s}  {', '.join(c['fixes']) or '-'}")
-        print("       predicted: " + ", ".join(f"{n} = {v:.3g}" for n, v in c["parameters"].items()))
+        runs = c["runs"]["probes"] + c["runs"]["refit"]
+        print(f"  {k:<4d} {c['effect']:22s} {c['error_after']:11.3g} {c['fraction_explained']:8.0%} "
+              f"{'yes' if c['beyond_noise'] else 'no':>12s} {'match' if c['matches_trends'] else 'WRONG':>7s} "
+              f"{runs:5d}  {', '.join(c['fixes']) or '-'}")
+        print("       refitted: " + ", ".join(f"{n} = {v:.3g}" for n, v in {**c["parameters"], **c["recalibrated"]}.items()))
+        for t in c["trends"]:
+            print(f"       trend {t['observable']} over {t['condition']}: seen {t['seen']:+.3g} ± {t['seen_sd']:.2g} "
+                  f"{t['unit']}, produced {t['produced']:+.3g} ± {t['produced_sd']:.2g}")
     for p in d["indistinguishable"]:
-        print(f"  {p['effects'][0]} and {p['effects'][1]} cannot be told apart with these tests (cosine "
-              f"{p['cosine']:.2f}); would separate them: {'; '.join(p['separating_tests']) or 'no test in the library'}")
+        print(f"  {p['effects'][0]} and {p['effects'][1]} cannot be told apart with these tests (chi2 gap "
+              f"{p['chi2_gap']:.3g}); would separate them: {'; '.join(p['separating_tests']) or 'no test in the library'}")
     for name, why in d["refused"].items():
         print(f"  not a candidate: {name} ({why})")
     print(f"  {d['verdict']}")

@@ -129,7 +129,7 @@ class CalibrationConfig:
     rsm: dict = field(default_factory=lambda: {"design": "box_behnken", "face": "face_centred", "centre": 3,
                                                "alpha": 0.05, "model": "quadratic"})
     max_failed_fraction: float = 0.5  # more failed runs than this in one batch stop the calibration
-    least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 8,
+    least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 20,
                                                          "tolerance_z": 1.0, "max_runs": 400})
     optuna: dict = field(default_factory=lambda: {"sampler": "tpe", "seed": 0, "trials": 50, "storage": "",
                                                   "curve_objective": "rmse", "w1": 300.0, "w2": 10.0,

@@ -8,7 +8,8 @@ study.toml is always the current version. `demcal add-effect` archives it first,
 
 then edits study.toml in place (comments and layout kept, by tomlkit): the effect goes into
 model.effects and its parameters into [parameters] with a calibration range (the registry's default
-unless --range is given) and a start value (the diagnosis's prediction when there is one). The
+unless --range is given) and a start value (the diagnosis's refitted magnitude when there is one, kept inside the range and
+off the effect's "off" value, from which a local method might never move). The
 previously calibrated parameters start from their calibrated values. The run store is shared: runs
 are keyed by their full specification, so nothing is ever run twice across versions.
 """
@@ -97,6 +98,20 @@ def _predicted_start(study: Study, effect: str) -> dict[str, float]:
     return {}
 
 
+START_MARGIN = 0.1  # fraction of the range: a local method started on a bound (the effect's "off") may never leave it
+
+
+def _inside(value: float | None, low: float, high: float, off: float) -> float:
+    """The start of a new effect parameter: the diagnosis's refitted value (else a quarter of the way up
+    the range), kept at least START_MARGIN of the range away from a bound and from the effect's off value."""
+    margin = START_MARGIN * (high - low)
+    start = value if value is not None and math.isfinite(value) else low + 0.25 * (high - low)
+    start = min(max(start, low + margin), high - margin)
+    if abs(start - off) < margin:
+        start = off + margin if off + margin <= high - margin else off - margin
+    return start
+
+
 def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> dict:
     """Switch `effect` on as a new version of the study; returns what changed."""
     study = load(folder)
@@ -121,8 +136,7 @@ def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> di
         entry.update({"low": low, "high": high})
         if PARAMETERS[name].log_scale and low > 0:
             entry["log"] = True
-        if name in predicted and low <= predicted[name] <= high:
-            entry["start"] = float(f"{predicted[name]:.6g}")
+        entry["start"] = float(f"{_inside(predicted.get(name), low, high, EFFECTS[effect].off_values[name]):.6g}")
         params[name] = entry
         added[name] = dict(entry)
     starts = {}

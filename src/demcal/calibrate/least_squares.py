@@ -1,16 +1,21 @@
 """`method = "least_squares"`: a local, bounded Levenberg-Marquardt-style fit of the calibrated
 parameters to every target at once, with sensitivities measured by real solver runs.
 
-Each iteration measures the sensitivities at the current point (finite differences with common random
-numbers, the diagnosis's machinery), solves the linearised bounded least-squares problem inside a trust
-region (coded units of the calibration ranges), and runs the proposed point. A better point is accepted
-and the trust region grows; a worse one is rejected and the region halves. It stops when every target
-is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)), when the
-run budget is spent, when the trust region has shrunk to nothing (stalled), or after max_iterations;
-the summary says which. Then a verification with other seeds, as the DoE chain does.
+The start measures the sensitivities (finite differences with common random numbers, the diagnosis's
+machinery). Each iteration solves the linearised bounded least-squares problem inside a trust region
+(coded units of the calibration ranges) and runs the proposed point alone. A better point is accepted,
+the trust region grows and the sensitivities are *updated* from the step just taken (Broyden's rank-one
+update: the model is made exact along the step) instead of measured again, so an iteration costs one
+point, not one per parameter. A worse point is rejected, the region halves, and the sensitivities are
+measured afresh at the best point (an update that misled is not trusted twice). It stops when every
+target is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)), when
+the run budget is spent, when the trust region has shrunk to nothing (stalled), or after
+max_iterations; the summary says which, and how far from converged it stopped: the chi2 the linear
+model predicts one unbounded-by-trust step away (`predicted_chi2_next`). Then a verification with other
+seeds, as the DoE chain does.
 
 Good for a few parameters and a start that is roughly right (as after `demcal add-effect`, which starts
-from the previous calibration and the diagnosis's predicted values); the DoE chain is the global one.
+from the previous calibration and the diagnosis's refitted values); the DoE chain is the global one.
 """
 from __future__ import annotations
 
@@ -45,29 +50,14 @@ class LeastSquaresCalibration(CalibrationMethod):
         values = self.study.start_values()
         trust = self.cfg["trust"]
         history, stop = [], None
-        best = None  # (values, sensitivity)
-        proposal = values
-        for iteration in range(1, self.cfg["max_iterations"] + 1):
-            unknowns = self._unknowns(proposal)
-            if best is None:  # the start: sensitivities and value at once
-                sens = measure(self.evaluator, self.study, proposal, unknowns, self.items, seeds, "least squares")
-                chi2, accepted = float(np.nansum(sens.residual**2)), True
-            else:  # the proposed point alone first; its sensitivities only if it is accepted
-                sens = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares")
-                chi2 = float(np.nansum(sens.residual**2))
-                accepted = chi2 < best[2]
-                if accepted:
-                    sens = measure(self.evaluator, self.study, proposal, unknowns, self.items, seeds, "least squares")
-            history.append({"iteration": iteration, **{n: proposal[n] for n in self.config.factors},
-                            **{e.name: float(m) for e, m in zip(self.items, sens.mean)},
-                            "chi2": chi2, "max_abs_z": float(np.nanmax(np.abs(sens.residual))),
-                            "accepted": accepted, "trust": trust, "runs_so_far": self.evaluator.count.runs})
-            if accepted:
-                best = (proposal, sens, chi2)
-                trust = min(1.0, trust * 1.5) if iteration > 1 else trust
-            else:
-                trust /= 2.0
-            if float(np.nanmax(np.abs(best[1].residual))) <= self.cfg["tolerance_z"]:
+        unknowns = self._unknowns(values)
+        names = [u.name for u in unknowns]
+        sens = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
+        best = (values, sens.residual, sens.columns(names), float(np.nansum(sens.residual**2)), sens)
+        self._record(history, 1, values, sens, best[3], True, trust, "measured")
+        measurements, updates = 1, 0
+        for iteration in range(2, self.cfg["max_iterations"] + 1):
+            if float(np.nanmax(np.abs(best[1]))) <= self.cfg["tolerance_z"]:
                 stop = f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
                 break
             if self.evaluator.count.runs >= self.cfg["max_runs"]:
@@ -76,24 +66,46 @@ class LeastSquaresCalibration(CalibrationMethod):
             if trust < MIN_TRUST:
                 stop = "stalled: no better point within a trust region of 0.02 coded units"
                 break
-            values, s = best[0], best[1]
+            values, r, columns = best[0], best[1], best[2]
             unknowns = self._unknowns(values)
-            fit = linear_fit(s.residual, s.columns([u.name for u in unknowns]), unknowns, trust=trust)
+            fit = linear_fit(r, columns, unknowns, trust=trust)
             if np.max(np.abs(fit.step)) < 1e-3:
                 stop = "converged: the linearised step is below 0.001 coded units"
                 break
             proposal = {**values, **{u.name: u.actual(u.x0 + d) for u, d in zip(unknowns, fit.step)}}
+            trial = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares")
+            chi2 = float(np.nansum(trial.residual**2))
+            accepted = chi2 < best[3]
+            if accepted:  # Broyden: make the linear model exact along the step just taken
+                step = np.array([self._unknowns(proposal)[k].x0 - unknowns[k].x0 for k in range(len(unknowns))])
+                ok = np.isfinite(trial.residual) & np.isfinite(r)
+                change = np.where(ok, trial.residual - r, 0.0)
+                columns = columns + np.outer(change - columns @ step, step) / max(float(step @ step), 1e-12)
+                best = (proposal, trial.residual, columns, chi2, trial)
+                trust = min(1.0, trust * 1.5)
+                updates += 1
+                how = "Broyden update"
+            else:
+                trust /= 2.0
+                fresh = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
+                best = (values, fresh.residual, fresh.columns(names), best[3], fresh)
+                measurements += 1
+                how = "rejected: sensitivities measured again at the best point"
+            self._record(history, iteration, proposal, trial, chi2, accepted, trust, how)
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"
         chosen_values = best[0]
+        unknowns = self._unknowns(chosen_values)
+        ahead = linear_fit(best[1], best[2], unknowns)  # how far from converged: one step, bounds only
         self.out.mkdir(parents=True, exist_ok=True)
         write_table(self.out, "least_squares_history", pd.DataFrame(history),
                     f"Least-squares iterations (seeds {seeds}); stopped: {stop}")
         calibrated = {n: chosen_values[n] for n in self.config.factors}
         summary = {"study": self.study.name, "method": "least_squares", "effects": list(self.study.model.effects),
                    "targets": [e.name for e in self.items], "factors": list(self.config.factors),
-                   "iterations": len(history), "stopped": stop, "chi2": best[2],
-                   "parameters": chosen_values, "calibrated": calibrated,
+                   "iterations": len(history), "stopped": stop, "chi2": best[3],
+                   "predicted_chi2_next": ahead.chi2, "jacobian_measurements": measurements,
+                   "broyden_updates": updates, "parameters": chosen_values, "calibrated": calibrated,
                    "runs": {"iterate": vars(self.evaluator.count).copy()}}
         if until == "verify":
             summary["verification"] = self.verify(chosen_values)
@@ -102,6 +114,14 @@ class LeastSquaresCalibration(CalibrationMethod):
         summary["notes"] = self.notes
         write_json(self.out, "summary", summary)
         return summary
+
+    def _record(self, history: list, iteration: int, values: dict, sens, chi2: float, accepted: bool, trust: float,
+                how: str) -> None:
+        history.append({"iteration": iteration, **{n: values[n] for n in self.config.factors},
+                        **{e.name: float(m) for e, m in zip(self.items, sens.mean)},
+                        "chi2": chi2, "max_abs_z": float(np.nanmax(np.abs(sens.residual))),
+                        "accepted": accepted, "sensitivities": how, "trust": trust,
+                        "runs_so_far": self.evaluator.count.runs})
 
     def verify(self, values: dict[str, float]) -> dict:
         seeds = comparison_seeds(self.config.verify_replicates)

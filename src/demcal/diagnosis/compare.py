@@ -3,7 +3,8 @@
 For each element: measured ± std, simulated mean ± replicate scatter, residual, relative error and
 z = residual / sqrt(std_meas^2 + std_sim^2). For curves, the RMSE on the measured abscissae and the
 region where the model departs most. Across tests of one geometry that differ in their conditions
-(confining pressures, heap sizes, speeds), the trend of z with the condition. "Where it fails" lists
+(confining pressures, heap sizes, speeds), the trend of the residual with the condition, in the
+observable's unit with its uncertainty. "Where it fails" lists
 every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
 """
 from __future__ import annotations
@@ -70,7 +71,7 @@ def _curve_summaries(study: Study, runs, rows: list[dict]) -> list[dict]:
     return out
 
 
-def _varying_conditions(study: Study) -> dict[str, dict[str, dict]]:
+def varying_conditions(study: Study) -> dict[str, dict[str, dict]]:
     """Per geometry with two or more tests: test -> the conditions that differ between those tests."""
     groups: dict[str, list] = {}
     for t in study.tests.values():
@@ -84,32 +85,60 @@ def _varying_conditions(study: Study) -> dict[str, dict[str, dict]]:
     return out
 
 
-def _trends(study: Study, rows: list[dict]) -> list[dict]:
-    """z against each numeric condition that varies across tests of one geometry (one observable)."""
+def trend_groups(study: Study, items: list[Element]) -> list[dict]:
+    """Scalar observables measured in two or more tests of one geometry that differ in a numeric condition:
+    {geometry, condition, conditions, observable, order: element indices sorted by the condition, values}.
+    Conditions that order the tests the same way are one trend (`conditions` names them all)."""
     out = []
-    for geometry, tests in _varying_conditions(study).items():
-        conditions = {k for c in tests.values() for k, v in c.items() if isinstance(v, (int, float))}
-        observables = {r["observable"] for r in rows if r["test"] in tests and not r["region"]}
-        for condition in sorted(conditions):
-            for observable in sorted(observables):
-                pts = sorted((tests[r["test"]][condition], r["z"], r["test"]) for r in rows
-                             if r["test"] in tests and r["observable"] == observable and not r["region"]
-                             and math.isfinite(r["z"]))
-                if len(pts) < 2 or len({p[0] for p in pts}) < 2:
+    for geometry, tests in varying_conditions(study).items():
+        conditions = sorted({k for c in tests.values() for k, v in c.items() if isinstance(v, (int, float))})
+        observables = sorted({e.observable for e in items if e.test in tests and not e.region})
+        for condition in conditions:
+            for observable in observables:
+                pts = sorted((tests[e.test][condition], i) for i, e in enumerate(items)
+                             if e.test in tests and e.observable == observable and not e.region
+                             and isinstance(tests[e.test].get(condition), (int, float)))
+                if len(pts) < 2 or len({x for x, _ in pts}) < 2:
                     continue
-                xs, zs = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts])
-                slope = float(np.polyfit(xs, zs, 1)[0])
-                change = float(zs[-1] - zs[0])
-                out.append({"geometry": geometry, "condition": condition, "observable": observable,
-                            "points": [{"test": t, condition: x, "z": z} for x, z, t in pts],
-                            "z_slope_per_unit": slope, "z_change": change, "trend": abs(change) > FAIL_Z,
-                            "text": f"{observable} z goes {pts[0][1]:+.2f} -> {pts[-1][1]:+.2f} as {condition} goes "
-                                    f"{pts[0][0]:g} -> {pts[-1][0]:g}"})
+                order = [i for _, i in pts]
+                same = [g for g in out if g["observable"] == observable and g["order"] == order]
+                if same:  # conditions that change together (a heap's count and cylinder): one trend
+                    same[0]["conditions"].append(condition)
+                    continue
+                out.append({"geometry": geometry, "condition": condition, "conditions": [condition],
+                            "observable": observable, "order": order, "values": [x for x, _ in pts]})
+    return out
+
+
+def _trends(study: Study, rows: list[dict], items: list[Element]) -> list[dict]:
+    """The residual (simulated - measured, in the observable's unit) against each numeric condition that
+    varies across tests of one geometry, first to last, with its uncertainty: the combined standard
+    deviations of both ends. z is shown too, but a trend is judged in the unit: a larger measured
+    scatter at one end shrinks its z without changing what the model gets wrong."""
+    out = []
+    for g in trend_groups(study, items):
+        first, last = rows[g["order"][0]], rows[g["order"][-1]]
+        if not (math.isfinite(first["residual"]) and math.isfinite(last["residual"])):
+            continue
+        change = last["residual"] - first["residual"]
+        sd = math.hypot(math.hypot(first["measured_std"], first["simulated_std"]),
+                        math.hypot(last["measured_std"], last["simulated_std"]))
+        unit = first["unit"]
+        pts = [rows[i] for i in g["order"]]
+        out.append({"geometry": g["geometry"], "condition": g["condition"], "observable": g["observable"],
+                    "points": [{"test": r["test"], g["condition"]: x, "residual": r["residual"], "z": r["z"]}
+                               for r, x in zip(pts, g["values"])],
+                    "residual_change": change, "residual_change_sd": sd, "unit": unit,
+                    "z_change": last["z"] - first["z"], "trend": bool(abs(change) > FAIL_Z * sd),
+                    "conditions": g["conditions"],
+                    "text": f"{g['observable']} residual goes {first['residual']:+.3g} -> {last['residual']:+.3g} "
+                            f"{unit} (change {change:+.3g} ± {sd:.2g} {unit}; z {first['z']:+.2f} -> "
+                            f"{last['z']:+.2f}) as {g['condition']} goes {g['values'][0]:g} -> {g['values'][-1]:g}"})
     return out
 
 
 def where_it_fails(rows: list[dict], study: Study) -> list[dict]:
-    varying = {t: c for tests in _varying_conditions(study).values() for t, c in tests.items()}
+    varying = {t: c for tests in varying_conditions(study).values() for t, c in tests.items()}
     bad = [r for r in rows if math.isfinite(r["simulated"]) and abs(r["z"]) > FAIL_Z]
     bad.sort(key=lambda r: -abs(r["z"]))
     return [{"element": r["element"], "z": r["z"], "relative_error": r["relative_error"],
@@ -158,7 +187,7 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
               "parameters_from": source,
               "calibrated": [n for n, s in study.parameters.items() if s.calibrated],
               "seeds": seeds, "elements": rows, "totals": weighted_error(rows),
-              "curves": _curve_summaries(study, runs, rows), "trends": _trends(study, rows),
+              "curves": _curve_summaries(study, runs, rows), "trends": _trends(study, rows, items),
               "where_it_fails": where_it_fails(rows, study), "failures": failures_of(runs),
               "runs": vars(evaluator.count), "run_keys": run_keys(runs)}
     assumed = sorted({r["element"].split("[")[0] for r in rows if r["std_assumed"]})

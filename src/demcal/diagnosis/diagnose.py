@@ -1,21 +1,26 @@
 """`demcal diagnose`: which physical effect, missing from the model, would explain the misfit.
 
-At the calibrated point, real solver runs measure the sensitivity of every element (scaled by its
-uncertainty) to each calibrated parameter and to each candidate effect's parameters switched on a
-little from "off" (see sensitivity.py). Then, linearised and within bounds (a candidate can only be
-switched on, never "below off"):
+Every number a verdict rests on is measured with real solver runs:
 
-    chi2_0 = min over the calibrated parameters of ||r + J_cal dx||^2   (what the model can do already)
-    chi2_c = min over calibrated + candidate parameters of ||r + [J_cal J_c] dx||^2
+1. At the calibrated point: the residual of every element, the sensitivities to the calibrated
+   parameters (finite differences, common random numbers; sensitivity.py), and for each candidate
+   effect probes at several magnitudes across its plausible range (probes.py).
+2. Refits (refit.py): the baseline (the calibrated parameters alone) and each candidate (those plus the
+   effect's magnitude) get the same budget of real evaluations on fresh seeds; each hypothesis's chi2 is
+   the lowest it measured. The baseline's refit also says whether the calibration it starts from was at
+   a local optimum.
+3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
+   residual trend in the observable's unit, and the trend each candidate produces in its probes. A
+   candidate that would change the level but pushes the trend the wrong way is not the answer.
+4. Verdict, one of: "missing" (one candidate lowers chi2 beyond noise, matches the trends, and no other
+   comes close), "indistinguishable" (two or more do, within noise of each other: the tests that would
+   separate them are named), "nothing" (the refitted baseline is within noise and no candidate is
+   beyond it), "outside" (the misfit exceeds noise and no registered candidate explains it).
 
-The candidate explains the fraction (chi2_0 - chi2_c) / chi2_0 of the misfit beyond what recalibrating
-the current parameters would. The reduction is called real (beyond noise) when it exceeds the 99 %
-point of chi-square with as many degrees of freedom as the candidate has parameters, and at least one
-of its sensitivities is 2.5 standard errors from zero. The misfit itself is within noise when chi2_0 is
-below the 95 % point of chi-square with n - p degrees of freedom and no |z| exceeds 3. Two real
-candidates cannot be told apart when their predicted corrections to the residual point the same way
-(cosine > 0.9) and their chi2_c differ by less than the noise threshold; the geometries' declared
-`reveals` then name a test in the library that responds to one and not the other.
+Beyond noise: the chi2 reduction over the refitted baseline exceeds the 99 % point of chi-square with
+as many degrees of freedom as the effect has parameters, twice that number (AIC), and three standard
+deviations of the difference of two measured chi2 values (their seed noise), and the probes see the
+effect in at least one element.
 """
 from __future__ import annotations
 
@@ -24,17 +29,21 @@ import math
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
+from ..errors import Problem, StudyInvalid
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study, model_problems
-from .elements import Evaluator, calibrated_point, comparison_seeds, elements, write_result
-from .sensitivity import Sensitivity, Unknown, calibrated_unknown, candidate_unknowns, linear_fit, measure
+from .compare import trend_groups
+from .elements import Evaluator, calibrated_point, comparison_seeds, elements, values_by_element, write_result
+from .probes import make_probe, moot_tests, probe_points, setting
+from .refit import ROUNDS, TRUST, Hypothesis, chi2_noise_sd, propose, score, surrogate_z
+from .sensitivity import calibrated_unknown, measure
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
-CANDIDATE_STEP = 0.25  # a quarter of the way from off to the high end of the default range
-SIGNIFICANT_T = 2.5
-PARALLEL_COSINE = 0.9
+REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
+WITHIN_NOISE_Z = 3.0
+TIE_Z = 3.0  # two candidates tie when their chi2 differ by less than this many noise sd (or chi2(1) 95 %)
 
 
 def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[list[str], dict[str, str]]:
@@ -74,141 +83,297 @@ def separating_geometries(study: Study, a: str, b: str) -> list[str]:
         if (ra or rb) and ra != rb:
             only = sorted(ra - rb) or sorted(rb - ra)
             who = a if ra - rb else b
-            out.append((name in used, f"{name} ({', '.join(only)} respond to {who} only)"))
+            out.append((name in used, f"{name} ({', '.join(only)} respond to {who} only; declared)"))
     return [text for _, text in sorted(out)]
+
+
+def _chosen_candidates(study: Study, candidates: list[str] | None) -> tuple[list[str], dict[str, str]]:
+    allowed, refused = candidate_effects(study, candidates)
+    if candidates:
+        unknown = [c for c in candidates if c not in allowed]
+        if unknown:
+            raise StudyInvalid([Problem("--candidates", c, refused.get(c, "not an effect" if c not in EFFECTS else
+                                        "already in the model"), ", ".join(allowed)) for c in unknown])
+        allowed = candidates
+    return allowed, refused
 
 
 def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quiet: bool = False,
              candidates: list[str] | None = None, evaluator: Evaluator | None = None, write: bool = True) -> dict:
     evaluator = evaluator or Evaluator(workers, quiet)
     point, source = calibrated_point(study)
-    allowed, refused = candidate_effects(study, candidates)
-    if candidates:
-        unknown = [c for c in candidates if c not in allowed]
-        if unknown:
-            from ..errors import Problem, StudyInvalid
-            raise StudyInvalid([Problem("--candidates", c, refused.get(c, "not an effect" if c not in EFFECTS else
-                                        "already in the model"), ", ".join(allowed)) for c in unknown])
-        allowed = candidates
+    allowed, refused = _chosen_candidates(study, candidates)
     items = elements(study)
     calibrated = [calibrated_unknown(study, n, point[n], CALIBRATED_STEP)
                   for n, s in study.parameters.items() if s.calibrated]
-    cand_unknowns = {c: candidate_unknowns(c, CANDIDATE_STEP) for c in allowed}
-    unknowns = calibrated + [u for c in allowed for u in cand_unknowns[c]]
     seeds = comparison_seeds(max(2, replicates))
-    sens = measure(evaluator, study, point, unknowns, items, seeds, "diagnose",
-                   variants={c: study.with_effect(c) for c in allowed})
-    result = _analyse(study, sens, calibrated, cand_unknowns, point)
-    result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refused": refused,
-                   "runs": vars(evaluator.count), "failures": sens.failures})
+    sens = measure(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
+    base_runs = evaluator.count.runs
+    probes, probe_runs = _probes(evaluator, study, point, allowed, items, seeds)
+    hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]
+    refit_seeds = [REFIT_SEED_BASE + i for i in range(1, len(seeds) + 1)]
+    _refit(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
+    result = analyse(study, sens, calibrated, hypotheses, items)
+    for c in result["candidates"]:
+        c["runs"] = {"probes": probe_runs[c["effect"]], "refit": next(h.runs for h in hypotheses
+                                                                      if h.name == c["effect"])}
+    result["baseline"]["runs"] = {"sensitivities": base_runs, "refit": hypotheses[0].runs}
+    result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refit_seeds": refit_seeds,
+                   "refused": refused, "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
         write_result(study, "diagnosis", result, diagnosis_markdown(result))
     return result
 
 
-def _analyse(study: Study, sens: Sensitivity, calibrated: list[Unknown], cand_unknowns: dict[str, list[Unknown]],
-             point: dict[str, float]) -> dict:
-    r = sens.residual
-    finite = np.isfinite(r)
-    names = [e.name for e in sens.elements]
-    cal_names = [u.name for u in calibrated]
-    base_fit = linear_fit(r, sens.columns(cal_names), calibrated)
-    n, p = int(finite.sum()), len(calibrated)
-    chi2_now = float(np.sum(r[finite] ** 2))
-    dof = max(1, n - p)
-    within_noise = bool(base_fit.chi2 <= chi2_dist.ppf(0.95, dof) and np.all(np.abs(r[finite]) <= 3.0))
-    failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
-    t_all = sens.t_values()
-    index = [u.name for u in sens.unknowns]
-    ranked = []
-    for effect, unknowns in cand_unknowns.items():
-        together = calibrated + unknowns
-        fit = linear_fit(r, sens.columns([u.name for u in together]), together)
-        q = len(unknowns)
-        reduction = base_fit.chi2 - fit.chi2
-        threshold = float(chi2_dist.ppf(0.99, q))
-        cols = [index.index(u.name) for u in unknowns]
-        t_max = float(np.max(t_all[:, cols])) if cols else 0.0
-        real = bool(reduction > threshold and t_max >= SIGNIFICANT_T)
-        after = fit.predicted
-        values = {u.name: u.actual(u.x0 + fit.step[len(calibrated) + k]) for k, u in enumerate(unknowns)}
-        recal = {u.name: u.actual(u.x0 + fit.step[k]) for k, u in enumerate(calibrated)}
-        ranked.append({
-            "effect": effect, "physics": EFFECTS[effect].physics, "parameters": values, "recalibrated": recal,
-            "chi2_after": fit.chi2, "predicted_error_after": math.sqrt(fit.chi2 / n) if n else math.nan,
-            "fraction_explained": reduction / base_fit.chi2 if base_fit.chi2 > 0 else 0.0,
-            "chi2_reduction": reduction, "noise_threshold": threshold, "max_sensitivity_t": t_max,
-            "beyond_noise": real,
-            "fixes": [names[i] for i in range(len(names)) if names[i] in failing and abs(after[i]) <= 2.0],
-            "predicted_z": {names[i]: float(after[i]) for i in range(len(names)) if finite[i]},
-            "sensitivity": {u.name: {names[i]: {"dz_per_step": float(sens.weighted_jacobian()[i, index.index(u.name)]
-                                                                     * u.step),
-                                                "t": float(t_all[i, index.index(u.name)])}
-                                     for i in range(len(names))} for u in unknowns},
-            "_explained": (after - base_fit.predicted)[finite]})
-    ranked.sort(key=lambda c: (not c["beyond_noise"], c["chi2_after"]))
-    pairs = _indistinguishable(study, [c for c in ranked if c["beyond_noise"]])
-    for c in ranked:
-        c.pop("_explained")
-    verdict = _verdict(within_noise, ranked, pairs, failing)
-    return {"study": study.name, "effects": list(study.model.effects), "elements": names,
-            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
-            "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
-            "chi2_now": chi2_now, "chi2_recalibrated": base_fit.chi2, "weighted_error_now": math.sqrt(chi2_now / n),
-            "dof": dof, "within_noise": within_noise, "failing": failing, "candidates": ranked,
-            "indistinguishable": pairs, "verdict": verdict,
-            "calibrated_sensitivity_t": {u.name: {names[i]: float(t_all[i, index.index(u.name)])
-                                                  for i in range(len(names))} for u in calibrated}}
+def _probes(evaluator: Evaluator, study: Study, point: dict[str, float], allowed: list[str], items, seeds):
+    """Every candidate's probes in one batch (every core busy), with the base point's seeds."""
+    points, owner = [(study, point, list(study.tests))], []
+    for c in allowed:
+        mine = probe_points(study, point, c)
+        points += mine
+        owner += [c] * len(mine)
+    results = evaluator.run(points, seeds, label="diagnose: probes")
+    base_values = values_by_element(results[0], items)
+    probes, runs = {}, {}
+    for c in allowed:
+        mine = [r for r, o in zip(results[1:], owner) if o == c]
+        values = [values_by_element(r, items) for r in mine]
+        failures = sorted({f"{t}: {r.failure}" for got in mine for t, rs in got.items() for r in rs if not r.ok})
+        probes[c] = make_probe(c, base_values, values, items, failures)
+        runs[c] = len({r.key for got in mine for rs in got.values() for r in rs})
+    return probes, runs
 
 
-def _indistinguishable(study: Study, real: list[dict]) -> list[dict]:
+def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds, items):
+    """ROUNDS real evaluations of every hypothesis (all hypotheses of a round in one batch)."""
+    r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
+    x0 = np.array([u.x0 for u in calibrated])
+    lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
+    measured = np.array([e.measured for e in items])
+    required = np.isfinite(r)
+    offset = {h.name: np.zeros(len(r)) for h in hypotheses}
+    for k in range(ROUNDS):
+        proposals, points = [], []
+        for h in hypotheses:
+            centre = h.best.coded if h.best is not None else x0
+            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, offset[h.name], centre, TRUST[min(k, len(TRUST) - 1)])
+            proposals.append(ev)
+            values = {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, ev.coded)}}
+            variant = study
+            if h.probe is not None:
+                values.update(setting(h.name, ev.magnitude))
+                variant = study.with_effect(h.name)
+            points.append((variant, values, list(study.tests)))
+        results = evaluator.run(points, seeds, label=f"diagnose: refit round {k + 1} of {ROUNDS}")
+        for h, ev, runs in zip(hypotheses, proposals, results):
+            values = values_by_element(runs, items)
+            means = np.array([float(np.nanmean(values[e.name])) if np.isfinite(values[e.name]).any() else math.nan
+                              for e in items])
+            score(ev, means, measured, sigma, required)
+            ev.failures = sorted({f"{t}: {x.failure}" for t, rs in runs.items() for x in rs if not x.ok})
+            h.evaluations.append(ev)
+            h.runs += len({x.key for rs in runs.values() for x in rs})
+            best = h.best
+            if best is not None and math.isfinite(best.chi2):  # the surrogate made exact at the best real point
+                gap = best.z - surrogate_z(r, jw, sigma, x0, h.probe, best.coded, best.magnitude)
+                offset[h.name] = np.where(np.isfinite(gap), gap, 0.0)
+
+
+def _tau(sens) -> np.ndarray:
+    """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
+    n = max(1, len(next(iter(sens.base_values.values()))) if sens.base_values else 1)
+    return sens.sim_std / math.sqrt(n) / sens.sigma
+
+
+def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndarray) -> list[dict]:
+    """Per trend group: the residual trend seen at the calibrated point (unit, sd) and the one the
+    candidate produces in its probes at `magnitude`; matches when it pushes against the seen one."""
     out = []
-    for i, a in enumerate(real):
-        for b in real[i + 1:]:
-            ua, ub = a["_explained"], b["_explained"]
-            norm = np.linalg.norm(ua) * np.linalg.norm(ub)
-            cosine = float(ua @ ub / norm) if norm > 0 else 0.0
-            close = abs(a["chi2_after"] - b["chi2_after"]) < max(a["noise_threshold"], b["noise_threshold"])
-            if cosine > PARALLEL_COSINE and close:
-                out.append({"effects": [a["effect"], b["effect"]], "cosine": cosine,
-                            "separating_tests": separating_geometries(study, a["effect"], b["effect"])})
+    resid = sens.mean - np.array([e.measured for e in items])
+    for g in groups:
+        a, b = g["order"][0], g["order"][-1]
+        seen = float(resid[b] - resid[a])
+        sd = float(math.hypot(sens.sigma[a], sens.sigma[b]))
+        shift = probe.at(magnitude) if probe is not None else np.zeros(len(items))
+        produced = float(shift[b] - shift[a])
+        se = probe.se_at(magnitude) if probe is not None else np.zeros(len(items))
+        produced_sd = float(math.hypot(se[a], se[b]))
+        significant = abs(seen) > 2.0 * sd
+        matches = (not significant) or (produced * seen < 0 and abs(produced) > 2.0 * produced_sd)
+        out.append({"condition": g["condition"], "observable": g["observable"], "unit": items[a].unit,
+                    "from": g["values"][0], "to": g["values"][-1], "seen": seen, "seen_sd": sd,
+                    "significant": bool(significant), "produced": produced, "produced_sd": produced_sd,
+                    "matches": bool(matches)})
     return out
 
 
-def _verdict(within_noise: bool, ranked: list[dict], pairs: list[dict], failing: list[str]) -> str:
-    real = [c for c in ranked if c["beyond_noise"]]
-    if within_noise and not real:
-        return "The misfit is within noise: nothing is missing (no candidate reduces the error beyond noise)."
+def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
+    best = h.best
+    k = len(EFFECTS[h.name].off_values) if h.probe is not None else 0
+    chi2 = best.chi2 if best is not None else math.inf
+    return {"chi2_after": chi2, "error_after": math.sqrt(chi2 / n) if n and math.isfinite(chi2) else math.nan,
+            "max_abs_z_after": float(np.nanmax(np.abs(best.z))) if best is not None else math.nan,
+            "z_after": {e.name: float(z) for e, z in zip(items, best.z)} if best is not None else {},
+            "recalibrated": {u.name: u.actual(x) for u, x in zip(calibrated, best.coded)} if best is not None else {},
+            "rounds": [{"magnitude": ev.magnitude.tolist(), "predicted_chi2": ev.predicted_chi2, "chi2": ev.chi2,
+                        "failures": ev.failures} for ev in h.evaluations],
+            "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
+
+
+def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items) -> dict:
+    r = sens.residual
+    finite = np.isfinite(r)
+    names = [e.name for e in items]
+    n, p = int(finite.sum()), len(calibrated)
+    tau = _tau(sens)
+    chi2_now = float(np.sum(r[finite] ** 2))
+    base = hypotheses[0]
+    base_row = _hypothesis_row(base, items, calibrated, n, p)
+    z0 = base.best.z if base.best is not None else r
+    chi2_0 = min(base_row["chi2_after"], chi2_now)
+    if chi2_now <= base_row["chi2_after"]:
+        z0 = r
+    sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau)
+    converge_threshold = max(float(chi2_dist.ppf(0.99, max(p, 1))), 3.0 * math.hypot(sd_now, sd_0))
+    base_row.update({"chi2_now": chi2_now, "chi2_best": chi2_0, "improvement": chi2_now - chi2_0,
+                     "noise_threshold": converge_threshold,
+                     "converged": bool(chi2_now - chi2_0 <= converge_threshold)})
+    dof = max(1, n - p)
+    within_noise = bool(chi2_0 <= chi2_dist.ppf(0.95, dof) and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
+    failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
+    groups = trend_groups(study, items)
+    ranked = []
+    for h in hypotheses[1:]:
+        row = _hypothesis_row(h, items, calibrated, n, p)
+        best = h.best
+        found = best.magnitude if best is not None else np.zeros(len(h.probe.parameters))
+        # the trend the effect produces: where the refit put it, or at full magnitude when the refit left it off
+        magnitude = found if np.any(found > 0) else np.full(len(found), float(h.probe.magnitudes[-1]))
+        zc = best.z if best is not None else np.full(len(r), math.nan)
+        k = row["parameters_added"]
+        reduction = chi2_0 - row["chi2_after"]
+        noise_sd = math.hypot(sd_0, chi2_noise_sd(zc, tau))
+        threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
+        seen = h.probe.seen(items)
+        trends = _trend_signatures(groups, items, sens, h.probe, magnitude)
+        beyond = bool(reduction > threshold and seen.any())
+        left = zc[np.isfinite(zc)]
+        within_after = bool(row["chi2_after"] <= chi2_dist.ppf(0.95, max(1, n - p - k))
+                            and np.all(np.abs(left) <= WITHIN_NOISE_Z))
+        row.update({
+            "effect": h.name, "physics": EFFECTS[h.name].physics,
+            "magnitude": {n: float(a) for n, a in zip(h.probe.parameters, found)},
+            "parameters": setting(h.name, found),
+            "fraction_explained": max(0.0, reduction) / chi2_0 if chi2_0 > 0 else 0.0,
+            "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
+            "beyond_noise": beyond, "within_noise_after": within_after,
+            "matches_trends": all(t["matches"] for t in trends), "trends": trends,
+            "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
+            "not_run_on": sorted(moot_tests(study, h.name)),
+            "probe": {"magnitudes": h.probe.magnitudes.tolist(),
+                      "shift": {par: {names[i]: h.probe.shift[k, :, i].tolist() for i in range(len(names))}
+                                for k, par in enumerate(h.probe.parameters)},
+                      "se": {par: {names[i]: h.probe.se[k, :, i].tolist() for i in range(len(names))}
+                             for k, par in enumerate(h.probe.parameters)},
+                      "failures": h.probe.failures},
+            "fixes": [names[i] for i in range(len(names)) if names[i] in failing and np.isfinite(zc[i])
+                      and abs(zc[i]) <= 2.0]})
+        ranked.append(row)
+    ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["chi2_after"]))
+    ties = _ties(study, ranked, items)
+    kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
+    return {"study": study.name, "effects": list(study.model.effects), "elements": names,
+            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
+            "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
+            "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
+            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
+            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
+            "candidates": ranked, "indistinguishable": ties, "verdict": verdict, "verdict_kind": kind,
+            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
+                                         for j, u in enumerate(calibrated)}}
+
+
+def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
+    """Candidates that lower chi2 beyond noise, match the trends, and lie within noise of the best."""
+    real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
+    if len(real) < 2:
+        return []
+    best, out = real[0], []
+    for other in real[1:]:
+        gap = other["chi2_after"] - best["chi2_after"]
+        if gap < max(float(chi2_dist.ppf(0.95, 1)), TIE_Z * math.hypot(best["chi2_noise_sd"], other["chi2_noise_sd"])):
+            za, zb = best["z_after"], other["z_after"]
+            diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
+            measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
+            out.append({"effects": [best["effect"], other["effect"]], "chi2_gap": gap,
+                        "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
+                        "moved_by_one_only": measured,
+                        "separating_tests": separating_geometries(study, best["effect"], other["effect"])})
+    return out
+
+
+def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: list[str],
+             baseline: dict) -> tuple[str, str]:
+    note = ""
+    if not baseline["converged"]:
+        note = (f" The calibration was not at a local optimum: refitting its own parameters lowered chi2 from "
+                f"{baseline['chi2_now']:.3g} to {baseline['chi2_best']:.3g} (real runs); the candidates were judged "
+                f"against that refit. Run `demcal calibrate` again to continue it.")
+    real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
+    wrong_trend = [c["effect"] for c in ranked if c["beyond_noise"] and not c["matches_trends"]]
+    trend_note = (f" {', '.join(wrong_trend)} would lower the error but pushes the trend across conditions the "
+                  "wrong way, so it is not the answer." if wrong_trend else "")
     if not real:
-        return ("No candidate reduces the error beyond noise, although the misfit exceeds it"
-                + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the tests' "
-                "conditions, or the misfit needs an effect outside the registry.")
+        if within_noise:
+            return "nothing", ("The misfit is within noise: nothing is missing (no candidate reduces the error "
+                               "beyond noise)." + trend_note + note)
+        return "outside", ("No candidate reduces the error beyond noise, although the misfit exceeds it"
+                           + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the "
+                           "tests' conditions, or the misfit needs an effect outside the registry." + trend_note + note)
     best = real[0]
     text = (f"Most likely missing: {best['effect']} (explains {best['fraction_explained']:.0%} of the misfit; "
-            f"predicted weighted error {best['predicted_error_after']:.2f})")
-    tied = [p for p in pairs if best["effect"] in p["effects"]]
-    if tied:
-        other = [e for p in tied for e in p["effects"] if e != best["effect"]]
-        tests = sorted({t for p in tied for t in p["separating_tests"]})
-        text += (f"; it cannot be told apart from {', '.join(other)} with the current tests"
-                 + (f": add {'; or '.join(tests)}" if tests else ""))
-    return text + "."
+            f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
+            f"{baseline['chi2_best']:.3g} without it)")
+    if ties:
+        other = [e for t in ties for e in t["effects"] if e != best["effect"]]
+        tests = sorted({s for t in ties for s in t["separating_tests"]})
+        text = (f"Cannot be told apart with these tests: {best['effect']} and {', '.join(other)} (refit chi2 "
+                f"within noise of each other)" + (f"; a test that would separate them: {'; or '.join(tests)}"
+                                                   if tests else "; no test in the library is declared to separate them"))
+        return "indistinguishable", text + "." + trend_note + note
+    if not best["within_noise_after"]:
+        text += ("; it explains only part of the misfit: after it, "
+                 + ", ".join(f"{k} (z {v:+.1f})" for k, v in best["z_after"].items() if abs(v) > 2.0)
+                 + " still exceed noise, so more is missing or the tests' conditions differ")
+    return "missing", text + "." + trend_note + note
 
 
 def diagnosis_markdown(d: dict) -> str:
+    b = d["baseline"]
     lines = [f"# Diagnosis: {d['study']} (effects: {', '.join(d['effects']) or 'none'})", "",
              f"**{d['verdict']}**", "",
-             f"Weighted error now {d['weighted_error_now']:.3g} (chi2 {d['chi2_now']:.3g}); after recalibrating "
-             f"the current parameters (linearised) chi2 {d['chi2_recalibrated']:.3g}; "
-             f"{'within' if d['within_noise'] else 'beyond'} noise.", "",
-             "| rank | effect | predicted error after | fraction explained | beyond noise | fixes | parameters |",
-             "|---|---|---|---|---|---|---|"]
+             f"Weighted error now {d['weighted_error_now']:.3g} (chi2 {d['chi2_now']:.3g}); the current parameters "
+             f"refitted with real runs: chi2 {b['chi2_best']:.3g} ({'converged' if b['converged'] else 'not converged'}"
+             f"); {'within' if d['within_noise'] else 'beyond'} noise.", "",
+             "| rank | effect | error after (real refit) | chi2 after | explains | beyond noise | matches trends | "
+             "AIC | fixes | magnitude | runs (probes + refit) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for k, c in enumerate(d["candidates"], 1):
-        params = ", ".join(f"{n} = {v:.3g}" for n, v in c["parameters"].items())
-        lines.append(f"| {k} | {c['effect']} | {c['predicted_error_after']:.3g} | {c['fraction_explained']:.0%} | "
-                     f"{'yes' if c['beyond_noise'] else 'no'} | {', '.join(c['fixes']) or '-'} | {params} |")
+        runs = c.get("runs", {})
+        lines.append(f"| {k} | {c['effect']} | {c['error_after']:.3g} | {c['chi2_after']:.3g} | "
+                     f"{c['fraction_explained']:.0%} | {'yes' if c['beyond_noise'] else 'no'} | "
+                     f"{'yes' if c['matches_trends'] else 'no'} | {c['aic']:.3g} | {', '.join(c['fixes']) or '-'} | "
+                     f"{', '.join(f'{v:.2f}' for v in c['magnitude'].values())} | {runs.get('probes', 0)} + {runs.get('refit', 0)} |")
+    lines += ["", f"Baseline: AIC {b['aic']:.3g}, BIC {b['bic']:.3g}."]
+    trends = [(c["effect"], t) for c in d["candidates"] for t in c["trends"]]
+    if trends:
+        lines += ["", "## Trends across conditions (residual change, first to last, in the unit)", ""]
+        for effect, t in trends:
+            lines.append(f"- {effect}: {t['observable']} over {t['condition']} {t['from']:g} -> {t['to']:g}: seen "
+                         f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
+                         f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
     for p in d["indistinguishable"]:
-        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (cosine {p['cosine']:.2f}); "
+        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (chi2 gap {p['chi2_gap']:.3g}); "
                   f"tests that would separate them: {'; '.join(p['separating_tests']) or 'none in the library'}"]
     if d["refused"]:
         lines += ["", "Not tried: " + "; ".join(f"{k} ({v})" for k, v in d["refused"].items())]

@@ -422,20 +422,21 @@ def diagnosis_figure(record: StudyRecord, folder: Path) -> list[Figure]:
     candidates = d["candidates"]
     fig, ax = plt.subplots(figsize=(7, 0.5 * len(candidates) + 1.8))
     names = [c["effect"] for c in candidates]
-    values = [c["predicted_error_after"] for c in candidates]
+    values = [c["error_after"] for c in candidates]
     ax.barh(names, values, color=["tab:green" if c["beyond_noise"] else "0.6" for c in candidates])
     for y, v in enumerate(values):  # a bar of length 0 (the misfit fully explained) still shows its value
         ax.text(v, y, f" {v:.2f}", va="center", fontsize=8)
     ax.axvline(d["weighted_error_now"], color="r", ls="--", label=f"now {d['weighted_error_now']:.2f}")
     recal = math.sqrt(d["chi2_recalibrated"] / max(len(d["elements"]), 1))
-    ax.axvline(recal, color="tab:orange", ls=":", label=f"recalibrated, no new effect {recal:.2f}")
+    ax.axvline(recal, color="tab:orange", ls=":", label=f"refitted, no new effect {recal:.2f}")
     ax.invert_yaxis()
-    ax.set_xlabel("predicted weighted error after adding the effect, sqrt(Σz²/n)")
+    ax.set_xlabel("weighted error after adding the effect and refitting (real runs), sqrt(Σz²/n)")
     ax.legend(fontsize=8)
     ax.set_title("Candidate missing effects (green: beyond noise)")
     return [_save(fig, folder, Figure(
         "diagnosis", "diagnosis_candidates", "Candidate missing effects",
-        f"Each candidate effect with the weighted error predicted once it is switched on and recalibrated. "
+        f"Each candidate effect with the weighted error measured by real runs once it is switched on and "
+        f"refitted together with the calibrated parameters. "
         f"Verdict: {d['verdict']}"))]
 
 

@@ -80,11 +80,13 @@ def fit_statistics(anova: dict) -> pd.DataFrame:
 
 def candidates_table(diagnosis: dict) -> pd.DataFrame:
     return pd.DataFrame([{"rank": k, "effect": c["effect"],
-                          "predicted error after": c["predicted_error_after"],
+                          "error after (real refit)": c["error_after"],
                           "explains %": 100 * c["fraction_explained"],
                           "beyond noise": "yes" if c["beyond_noise"] else "no",
+                          "matches trends": "yes" if c["matches_trends"] else "no",
+                          "solver runs": c["runs"]["probes"] + c["runs"]["refit"],
                           "fixes": ", ".join(c["fixes"]),
-                          "predicted parameters": ", ".join(f"{n} = {v:.3g}" for n, v in c["parameters"].items())}
+                          "refitted parameters": ", ".join(f"{n} = {v:.3g}" for n, v in c["parameters"].items())}
                          for k, c in enumerate(diagnosis["candidates"], 1)])
 
 

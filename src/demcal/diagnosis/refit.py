@@ -1,0 +1,132 @@
+"""Refits with real solver runs: what the current model, and the model with each candidate effect, can
+reach when its parameters are fitted again together.
+
+Each hypothesis (the baseline: the calibrated parameters alone; a candidate: those plus the effect's
+magnitude along its ray) gets the same budget of ROUNDS real evaluations. A round proposes a point from
+a surrogate and runs it on every test with fresh seeds (never the calibration's or the comparison's):
+
+    z(dx, a) = r + J dx + sum_k G_k(a_k) / sigma + delta
+
+r the residual at the calibrated point, J the measured sensitivities to the calibrated parameters
+(coded units), G_k(a_k) the measured change when the effect's parameter k alone is at magnitude a_k
+(linear between the probed magnitudes: cohesion's threshold and other non-linear responses are in G,
+not a tangent), delta the offset that makes the surrogate exact at the best real point so far (0 in
+the first round). The magnitudes are searched on a grid, the calibrated parameters by bounded linear
+least squares inside a trust region around the best point so far. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from .probes import Probe
+
+ROUNDS = 2
+TRUST = (0.6, 0.3)  # coded units of the calibration ranges, per round
+GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
+
+
+@dataclass
+class Evaluation:
+    """One real point of a hypothesis: its calibrated coordinates, magnitude, simulated means, z, chi2."""
+
+    coded: np.ndarray
+    magnitude: np.ndarray  # one per parameter of the effect (empty for the baseline)
+    predicted_z: np.ndarray
+    mean: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    chi2: float = math.inf
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def predicted_chi2(self) -> float:
+        return float(np.nansum(self.predicted_z**2))
+
+
+@dataclass
+class Hypothesis:
+    name: str  # "baseline" or the effect
+    probe: Probe | None
+    evaluations: list[Evaluation] = field(default_factory=list)
+    runs: int = 0  # distinct solver runs of its refit rounds
+
+    @property
+    def best(self) -> Evaluation | None:
+        done = [e for e in self.evaluations if e.z.size]
+        return min(done, key=lambda e: e.chi2) if done else None
+
+
+def _shift(probe: Probe | None, a: np.ndarray, n: int) -> np.ndarray:
+    return probe.at(a) if probe is not None else np.zeros(n)
+
+
+def usable_magnitudes(probe: Probe | None) -> np.ndarray:
+    """Per parameter, the largest probed magnitude up to which every probe gave every element (a failed
+    run stops it: the surrogate does not reach past what was measured)."""
+    if probe is None:
+        return np.zeros(0)
+    tops = np.zeros(len(probe.parameters))
+    for p in range(len(probe.parameters)):
+        for k in range(1, len(probe.magnitudes)):
+            if not np.all(np.isfinite(probe.shift[p, k])):
+                break
+            tops[p] = float(probe.magnitudes[k])
+    return tops
+
+
+def _grid(tops: np.ndarray) -> list[np.ndarray]:
+    if not len(tops):
+        return [np.zeros(0)]
+    size = GRID.get(len(tops), 9)
+    axes = [np.linspace(0.0, t, size) if t > 0 else np.array([0.0]) for t in tops]
+    return [np.array(a) for a in itertools.product(*axes)]
+
+
+def propose(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+            probe: Probe | None, offset: np.ndarray, centre: np.ndarray, trust: float) -> Evaluation:
+    """The surrogate's best point: magnitudes on a grid, calibrated coordinates by bounded least squares.
+    r, offset in z units; x0, lower, upper, centre in coded units."""
+    ok = np.isfinite(r)
+    lo = np.maximum(lower, centre - trust) - x0
+    hi = np.minimum(upper, centre + trust) - x0
+    hi = np.maximum(hi, lo + 1e-12)
+    best = None
+    for a in _grid(usable_magnitudes(probe)):
+        base = r + _shift(probe, a, len(r)) / sigma + offset
+        if jw.shape[1]:
+            dx = lsq_linear(jw[ok], -base[ok], bounds=(lo, hi), method="bvls").x
+        else:
+            dx = np.zeros(0)
+        z = base + jw @ dx
+        chi2 = float(np.sum(z[ok] ** 2))
+        if best is None or chi2 < best[0] - 1e-12:
+            best = (chi2, Evaluation(x0 + dx, a, z))
+    return best[1]
+
+
+def surrogate_z(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, probe: Probe | None,
+                coded: np.ndarray, a: np.ndarray) -> np.ndarray:
+    return r + (jw @ (coded - x0) if jw.shape[1] else 0.0) + _shift(probe, a, len(r)) / sigma
+
+
+def score(evaluation: Evaluation, means: np.ndarray, measured: np.ndarray, sigma: np.ndarray,
+          required: np.ndarray) -> None:
+    """Fill in the measured z and chi2 of a real point; a point that lost an element the base point had
+    (a failed run) cannot win: chi2 = inf."""
+    evaluation.mean = means
+    evaluation.z = (means - measured) / sigma
+    if np.any(required & ~np.isfinite(evaluation.z)):
+        evaluation.chi2 = math.inf
+    else:
+        evaluation.chi2 = float(np.nansum(evaluation.z**2))
+
+
+def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
+    """Standard deviation of a measured chi2 = sum z^2 when each z carries noise of sd tau (the seed
+    scatter of a mean over the replicates, in units of sigma): var(z^2) = 4 z^2 tau^2 + 2 tau^4."""
+    ok = np.isfinite(z) & np.isfinite(tau)
+    return float(math.sqrt(np.sum(4 * z[ok] ** 2 * tau[ok] ** 2 + 2 * tau[ok] ** 4)))
