@@ -1,0 +1,164 @@
+"""The hidden-effect benchmark: does `demcal diagnose` name the effect missing from a model when the
+measurements were made outside demcal (hand-written decks, their own post-processing, model-form
+differences a laboratory has)?
+
+    python3 benchmarks/diagnosis.py [--cases a,b] [--seeds 1,2,3] [--workers 2]
+
+Each case folder in benchmarks/diagnosis_cases/ holds the study a user would write (the model without
+the hidden effect), the measured sets made by the laboratory scripts (make_case.py; one set per noise
+seed), and the truth (truth.json: the effect, or null for a case with nothing missing). For every case
+and seed the whole loop runs through the command line, as a user would run it:
+
+    calibrate -> compare -> diagnose -> add-effect TRUTH -> calibrate -> compare
+
+and one record is appended to benchmarks/results/diagnosis.json at once (schema in the README). The
+runs live in benchmarks/results/diagnosis-work/ (not committed): an interrupted benchmark, run again,
+takes its finished records as they are and its runs from the store.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import tomlkit
+
+HERE = Path(__file__).resolve().parent
+CASES = HERE / "diagnosis_cases"
+RESULTS = HERE / "results" / "diagnosis.json"
+WORK = HERE / "results" / "diagnosis-work"
+REPLICATES = "2"  # seeds of compare and diagnose (the suite's fast cases use the same)
+
+
+def demcal(*args: str) -> dict:
+    exe = Path(sys.executable).with_name("demcal")
+    out = subprocess.run([str(exe), *args, "--json", "--quiet"], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"demcal {' '.join(args)} failed ({out.returncode}): {out.stderr.strip()[-2000:]}")
+    return json.loads(out.stdout)
+
+
+def study_with_measurements(case: Path, seed: int, folder: Path) -> None:
+    """The case's study.toml with the measured set of noise seed `seed` written into its measurements."""
+    doc = tomlkit.parse((case / "study.toml").read_text())
+    measured = json.loads((case / "measured" / f"seed-{seed}.json").read_text())
+    for test in doc["tests"]:
+        for observable, m in measured.get(test["name"], {}).items():
+            entry = tomlkit.inline_table()
+            entry.update(m)
+            test["measurements"][observable] = entry
+    folder.mkdir(parents=True, exist_ok=True)
+    for item in folder.iterdir():  # a fresh study each time; the run store stays
+        if item.name != "runs":
+            shutil.rmtree(item) if item.is_dir() else item.unlink()
+    (folder / "study.toml").write_text(tomlkit.dumps(doc))
+
+
+def runs_of(result: dict) -> int:
+    runs = result.get("runs", {})
+    if "runs" in runs:
+        return int(runs["runs"])
+    return sum(int(stage.get("runs", 0)) for stage in runs.values())
+
+
+def one(case: Path, seed: int, commit: str) -> dict:
+    truth = json.loads((case / "truth.json").read_text())
+    folder = WORK / f"{case.name}-s{seed}"
+    study_with_measurements(case, seed, folder)
+    start, runs = time.time(), 0
+    runs += runs_of(demcal("calibrate", str(folder)))
+    before = demcal("compare", str(folder), "--replicates", REPLICATES)
+    runs += runs_of(before)
+    diagnosis = demcal("diagnose", str(folder), "--replicates", REPLICATES)
+    runs += runs_of(diagnosis)
+    after = before
+    if truth["effect"]:
+        subprocess.run([str(Path(sys.executable).with_name("demcal")), "add-effect", str(folder), truth["effect"]],
+                       check=True, capture_output=True)
+        runs += runs_of(demcal("calibrate", str(folder)))
+        after = demcal("compare", str(folder), "--replicates", REPLICATES)
+        runs += runs_of(after)
+    ranked = [c["effect"] for c in diagnosis["candidates"]]
+    first = diagnosis["candidates"][0] if diagnosis["candidates"] else {}
+    return {"case": case.name, "seed": seed, "null": truth["effect"] is None, "truth": truth["effect"],
+            "ranked": ranked, "beyond_noise_first": bool(first.get("beyond_noise") and first.get("matches_trends")),
+            "verdict_kind": diagnosis["verdict_kind"], "verdict": diagnosis["verdict"],
+            "max_abs_z_before": before["totals"]["max_abs_z"], "max_abs_z_after": after["totals"]["max_abs_z"],
+            "weighted_error_before": before["totals"]["weighted_error"],
+            "weighted_error_after": after["totals"]["weighted_error"],
+            "diagnosis_runs": runs_of(diagnosis), "runs": runs, "wall_s": round(time.time() - start, 1),
+            "demcal_commit": commit}
+
+
+def hit(record: dict) -> bool:
+    if record["null"]:
+        return record["verdict_kind"] == "nothing"
+    return record["verdict_kind"] == "missing" and record["ranked"][:1] == [record["truth"]] \
+        and record["beyond_noise_first"]
+
+
+def table(records: list[dict]) -> str:
+    lines = ["| case | truth | seeds | hits | verdicts | truth's rank | max abs z before -> after | "
+             "weighted error before -> after | runs (median) | wall s (median) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    by: dict[str, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["case"], []).append(r)
+    for case, rs in sorted(by.items()):
+        ranks = [str(r["ranked"].index(r["truth"]) + 1) if r["truth"] in r["ranked"] else "-" for r in rs]
+        med = lambda k: sorted(r[k] for r in rs)[len(rs) // 2]  # noqa: E731
+        lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | "
+                     f"{', '.join(r['verdict_kind'] for r in rs)} | {', '.join(ranks)} | "
+                     f"{', '.join(f'{r['max_abs_z_before']:.1f} -> {r['max_abs_z_after']:.1f}' for r in rs)} | "
+                     f"{', '.join(f'{r['weighted_error_before']:.2f} -> {r['weighted_error_after']:.2f}' for r in rs)} | "
+                     f"{med('runs')} | {med('wall_s'):.0f} |")
+    effect = [r for r in records if not r["null"]]
+    null = [r for r in records if r["null"]]
+    lines += ["", f"Hidden effect ranked first, beyond noise, verdict 'missing': {sum(map(hit, effect))} of {len(effect)}; "
+              f"'nothing missing' on null cases: {sum(map(hit, null))} of {len(null)}; confident wrong answers: "
+              f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}."]
+    return "\n".join(lines)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--cases", help="comma-separated case folders (default: every case with measured sets)")
+    p.add_argument("--seeds", default="1,2,3")
+    p.add_argument("--table", action="store_true", help="print the table of the committed records and stop")
+    a = p.parse_args()
+    records = json.loads(RESULTS.read_text()) if RESULTS.is_file() else []
+    if a.table:
+        print(table(records))
+        return 0
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=HERE).stdout.strip()
+    cases = [CASES / c for c in a.cases.split(",")] if a.cases else \
+        sorted(c for c in CASES.iterdir() if (c / "truth.json").is_file())
+    for case in cases:
+        for seed in (int(s) for s in a.seeds.split(",")):
+            if not (case / "measured" / f"seed-{seed}.json").is_file():
+                print(f"{case.name} seed {seed}: no measured set (make it with make_case.py)", flush=True)
+                continue
+            if any(r["case"] == case.name and r["seed"] == seed and r["demcal_commit"] == commit for r in records):
+                continue
+            try:
+                record = one(case, seed, commit)
+            except RuntimeError as e:
+                print(f"{case.name} seed {seed}: {e}", flush=True)
+                continue
+            records = [r for r in records if not (r["case"] == case.name and r["seed"] == seed)] + [record]
+            RESULTS.parent.mkdir(parents=True, exist_ok=True)
+            tmp = RESULTS.with_suffix(".tmp")
+            tmp.write_text(json.dumps(records, indent=1) + "\n")
+            tmp.replace(RESULTS)  # each finished record at once
+            print(f"{case.name} seed {seed}: {record['verdict_kind']}, ranked {record['ranked']}, "
+                  f"{record['runs']} runs, {record['wall_s']:.0f} s", flush=True)
+    print(table(records))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
