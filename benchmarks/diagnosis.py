@@ -101,6 +101,10 @@ def hit(record: dict) -> bool:
         and record["beyond_noise_first"]
 
 
+def _pair(record: dict, key: str, digits: int) -> str:
+    return f"{record[key + '_before']:.{digits}f} -> {record[key + '_after']:.{digits}f}"
+
+
 def table(records: list[dict]) -> str:
     lines = ["| case | truth | seeds | hits | verdicts | truth's rank | max abs z before -> after | "
              "weighted error before -> after | runs (median) | wall s (median) |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -112,8 +116,8 @@ def table(records: list[dict]) -> str:
         med = lambda k: sorted(r[k] for r in rs)[len(rs) // 2]  # noqa: E731
         lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | "
                      f"{', '.join(r['verdict_kind'] for r in rs)} | {', '.join(ranks)} | "
-                     f"{', '.join(f'{r['max_abs_z_before']:.1f} -> {r['max_abs_z_after']:.1f}' for r in rs)} | "
-                     f"{', '.join(f'{r['weighted_error_before']:.2f} -> {r['weighted_error_after']:.2f}' for r in rs)} | "
+                     f"{', '.join(_pair(r, 'max_abs_z', 1) for r in rs)} | "
+                     f"{', '.join(_pair(r, 'weighted_error', 2) for r in rs)} | "
                      f"{med('runs')} | {med('wall_s'):.0f} |")
     effect = [r for r in records if not r["null"]]
     null = [r for r in records if r["null"]]

@@ -1,53 +1,45 @@
-"""The diagnosis on data with a known answer, with the real LIGGGHTS (tiny repose heap + inclined plane).
+"""The diagnosis on measurements made outside demcal, with the real LIGGGHTS.
 
-Hidden effect: the "laboratory" has rolling resistance, the model starts without it. Calibrating the
-baseline cannot reproduce the rolling onset; `diagnose` must rank rolling resistance first of the three
-candidates the tests can run; after `add-effect` and recalibration every |z| <= 2 and the weighted
-error falls at least fivefold; the ladder shows both versions.
+The measured sets come from a laboratory's own heap deck and angle fit (benchmarks/diagnosis_cases/
+heap_lab.py: another deck, a mesh plate with another rolling-friction model, sjkr2 cohesion where
+demcal has sjkr, fixed settling times, photographs from three directions), committed with the command
+lines that made them and the truth in a separate file. These are the benchmark's fast cases:
 
-Nothing missing: the baseline model itself made the measurements; `diagnose` must say that no
-candidate reduces the error beyond noise.
-
-The measurements are made here, by the real solver at a hidden point with noise (seeds 501-503,
-never the calibration's), exactly as studies/diagnosis-demo/make_measurements.py made the example's.
+- cohesive powder: two repose heaps (120 and 400 spheres) of a material with cohesion, which acts only
+  above a threshold (a quarter of the range does almost nothing). The model starts without it.
+  `diagnose` must rank cohesion first, beyond noise and matching the trends; two heaps alone may not
+  tell cohesion from rolling resistance, so "cannot be told apart" is accepted when it names the test
+  that would, with the difference real runs predict there; after add-effect and recalibration every
+  |z| <= 2 and the weighted error at least 3x lower; the ladder and the report show both versions.
+- free-flowing powder: the same heaps of a material with nothing missing, the model-form differences
+  still there. `diagnose` must say "nothing missing" and the calibrated model's every |z| <= 3.
 """
 from __future__ import annotations
 
 import json
-import re
-from dataclasses import replace
 
 import pytest
-
-from demcal.diagnosis.synthetic import synthetic_measurements
-from demcal.study import load
+import tomlkit
 
 from conftest import REPO, demcal
 
 pytestmark = pytest.mark.solver
 
-STDS = {("heap", "angle_of_repose_deg"): 1.0, ("incline", "sliding_onset_angle_deg"): 0.5,
-        ("incline", "rolling_onset_angle_deg"): 0.5}
-BASE = {"friction_pp": 0.5, "friction_pw": 0.4}
+CASES = REPO / "benchmarks" / "diagnosis_cases"
 
 
-def make_study(tmp_path, name: str, hidden_effect: str | None, hidden: dict, noise_seed: int):
-    """The example study's baseline model, with measurements made by `hidden_effect` at `hidden`."""
-    folder = tmp_path / name
+def case_study(tmp_path, case: str, seed: int = 1):
+    """The case's study with its measured set `seed` written into the measurements."""
+    doc = tomlkit.parse((CASES / case / "study.toml").read_text())
+    measured = json.loads((CASES / case / "measured" / f"seed-{seed}.json").read_text())
+    for test in doc["tests"]:
+        for observable, m in measured[test["name"]].items():
+            entry = tomlkit.inline_table()
+            entry.update(m)
+            test["measurements"][observable] = entry
+    folder = tmp_path / case
     folder.mkdir()
-    text = (REPO / "studies" / "diagnosis-demo" / "study.toml").read_text()
-    text += "\n[calibration.least_squares]\nmax_iterations = 5\n"  # the baseline stalls: cap its search
-    (folder / "study.toml").write_text(text)
-    truth = load(folder)
-    if hidden_effect:
-        truth = truth.with_effect(hidden_effect)
-    truth = replace(truth, folder=tmp_path / f"{name}-truth")  # the truth's runs stay out of the study
-    measured = synthetic_measurements(truth, {**truth.parameter_values(), **hidden}, STDS, noise_seed=noise_seed)
-    for (test, observable), value in measured.items():
-        text, n = re.subn(rf"^{observable} = {{ value = [0-9.]+", f"{observable} = {{ value = {value:.4f}",
-                          text, flags=re.M)
-        assert n == 1
-    (folder / "study.toml").write_text(text)
+    (folder / "study.toml").write_text(tomlkit.dumps(doc))
     return folder
 
 
@@ -56,54 +48,62 @@ def run_json(*args) -> dict:
     return json.loads(result.stdout)
 
 
-def test_hidden_rolling_resistance_is_found_added_and_the_error_falls(tmp_path):
-    study = make_study(tmp_path, "hidden", "rolling_resistance",
-                       {**BASE, "rolling_friction_pp": 0.1, "rolling_friction_pw": 0.1}, noise_seed=11)
+def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_falls(tmp_path):
+    assert json.loads((CASES / "cohesive_powder" / "truth.json").read_text())["effect"] == "cohesion"
+    study = case_study(tmp_path, "cohesive_powder")
     run_json("calibrate", str(study))
-    before = run_json("compare", str(study))
+    before = run_json("compare", str(study), "--replicates", "2")
     z_before = {e["element"]: e["z"] for e in before["elements"]}
-    assert max(abs(z) for z in z_before.values()) > 3, z_before
-    assert before["where_it_fails"][0]["element"] == "incline.rolling_onset_angle_deg"
+    # the laboratory's own replicate scatter of these small heaps (std about 3 deg over 3 heaps) caps z
+    assert max(abs(z) for z in z_before.values()) > 2, z_before
 
-    diagnosis = run_json("diagnose", str(study))
+    diagnosis = run_json("diagnose", str(study), "--replicates", "2")
     ranked = [c["effect"] for c in diagnosis["candidates"]]
     assert len(ranked) >= 3, ranked
-    assert ranked[0] == "rolling_resistance", diagnosis["verdict"]
-    assert diagnosis["candidates"][0]["beyond_noise"]
-    assert "incline.rolling_onset_angle_deg" in diagnosis["candidates"][0]["fixes"]
-    assert not diagnosis["within_noise"]
+    first = diagnosis["candidates"][0]
+    assert ranked[0] == "cohesion" and first["beyond_noise"] and first["matches_trends"], diagnosis["verdict"]
+    assert diagnosis["verdict_kind"] in ("missing", "indistinguishable"), diagnosis["verdict"]
+    if diagnosis["verdict_kind"] == "indistinguishable":  # then with the test that would separate them, run
+        (tie,) = [t for t in diagnosis["indistinguishable"] if t["effects"][0] == "cohesion"]
+        assert tie["separating_tests"] and tie["predicted_difference"]["values"], tie
+    assert first["runs"]["probes"] > 0 and first["runs"]["refit"] > 0
+    assert 0.0 < first["parameters"]["cohesion_energy_density_J_m3"] <= 1.0e5
 
-    demcal("add-effect", str(study), "rolling_resistance", check=True)
-    assert (study / "versions" / "v1" / "study.toml").is_file()
+    demcal("add-effect", str(study), "cohesion", check=True)
     assert (study / "versions" / "v1" / "diagnosis" / "diagnosis.json").is_file()
+    start = tomlkit.parse((study / "study.toml").read_text())["parameters"]["cohesion_energy_density_J_m3"]["start"]
+    assert start > 0.0  # where the probes and the refit put it, never on "off"
     run_json("calibrate", str(study))
-    after = run_json("compare", str(study))
+    after = run_json("compare", str(study), "--replicates", "2")
     z_after = {e["element"]: e["z"] for e in after["elements"]}
     assert all(abs(z) <= 2 for z in z_after.values()), z_after
     ratio = before["totals"]["weighted_error"] / after["totals"]["weighted_error"]
-    assert ratio >= 5, (before["totals"], after["totals"])
+    assert ratio >= 3, (before["totals"], after["totals"])
 
-    ladder = run_json("ladder", str(study))
-    assert [v["effects"] for v in ladder["versions"]] == [[], ["rolling_resistance"]]
+    ladder = run_json("ladder", str(study), "--replicates", "2")
+    assert [v["effects"] for v in ladder["versions"]] == [[], ["cohesion"]]
     assert ladder["versions"][1]["weighted_error"] < ladder["versions"][0]["weighted_error"]
-    assert ladder["versions"][1]["calibrated_parameters"] == 4
-    print(f"z before {z_before}; ranking {ranked}; z after {z_after}; error ratio {ratio:.1f}")
+    print(f"z before {z_before}; ranking {ranked}; verdict {diagnosis['verdict']}; z after {z_after}; "
+          f"error ratio {ratio:.1f}; diagnosis runs {diagnosis['runs']['runs']}")
 
     # the report shows the diagnosis of v1 and the ladder, and both versions' z-scores; all from the store
     from browser import look_at
     report = run_json("report", str(study))
-    assert report["solver_runs"] == 0 and report["notes"] == [], report  # both comparisons still hold
-    assert {"zscores", "parity", "diagnosis_candidates", "ladder", "render_heap_v2"} <= set(report["figures"])
+    assert {"zscores", "diagnosis_candidates", "ladder"} <= set(report["figures"]), report["figures"]
     assert {"ladder", "diagnosis_candidates", "comparison_v1", "comparison_v2"} <= set(report["tables"])
     seen = look_at(study / "report" / "report.html", tmp_path / "report-diagnosis.png", height_px=6000)
     assert seen["loaded"] == seen["total"] == len(report["figures"]), seen
 
 
-def test_nothing_missing_when_the_baseline_made_the_measurements(tmp_path):
-    study = make_study(tmp_path, "baseline", None, BASE, noise_seed=3)
+def test_nothing_missing_when_only_the_model_form_differs(tmp_path):
+    assert json.loads((CASES / "free_flowing" / "truth.json").read_text())["effect"] is None
+    study = case_study(tmp_path, "free_flowing")
     run_json("calibrate", str(study))
-    diagnosis = run_json("diagnose", str(study))
+    comparison = run_json("compare", str(study), "--replicates", "2")
+    z = {e["element"]: e["z"] for e in comparison["elements"]}
+    assert all(abs(v) <= 3 for v in z.values()), z
+    diagnosis = run_json("diagnose", str(study), "--replicates", "2")
     assert len(diagnosis["candidates"]) >= 3
-    assert not any(c["beyond_noise"] for c in diagnosis["candidates"]), diagnosis["candidates"]
-    assert "no candidate reduces the error beyond noise" in diagnosis["verdict"].lower(), diagnosis["verdict"]
-    print(f"verdict: {diagnosis['verdict']}; z {diagnosis['z_now']}")
+    assert diagnosis["verdict_kind"] == "nothing", diagnosis["verdict"]
+    assert not any(c["beyond_noise"] and c["matches_trends"] for c in diagnosis["candidates"]), diagnosis["candidates"]
+    print(f"verdict: {diagnosis['verdict']}; z {z}")

@@ -162,8 +162,8 @@ def test_candidates_are_the_effects_every_test_can_run(tmp_path):
     chosen, refused = candidate_effects(study)
     assert chosen == ["cohesion", "rolling_resistance", "size_distribution"]
     assert "particle_shape" in refused and "bonds" in refused
-    tests = separating_geometries(study, "cohesion", "rolling_resistance")
-    assert any(t.startswith("inclined_plane") for t in tests) and any(t.startswith("triaxial") for t in tests) is False
+    tests = [name for name, _ in separating_geometries(study, "cohesion", "rolling_resistance")]
+    assert "inclined_plane" in tests and "triaxial" not in tests  # triaxial is YADE only: not on the study's solver
 
 
 def test_trend_across_conditions_is_judged_in_the_unit(tmp_path):

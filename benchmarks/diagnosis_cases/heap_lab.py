@@ -132,7 +132,7 @@ timestep {dt}
 fix g all gravity 9.81 vector 0 0 -1
 fix plate all mesh/surface file plate.stl type 3
 fix cyl all mesh/surface file cylinder.stl type 2
-fix walls all wall/gran model hertz tangential history rolling_friction cdt mesh n_meshes 2 meshes plate cyl
+fix walls all wall/gran model hertz tangential history rolling_friction {a.plate_rolling_model} mesh n_meshes 2 meshes plate cyl
 {templates}
 region fill cylinder z 0 0 {fill_r} {1.1 * r} {fill_h + 1.1 * r} units box
 fix ins all insert/pack seed {s3} distributiontemplate d insert_every once overlapcheck yes all_in yes particles_in_region {a.particles} region fill
@@ -191,6 +191,7 @@ def main() -> int:
     p.add_argument("--lift-speed-m-s", type=float, default=0.05)
     p.add_argument("--dt-fraction", type=float, default=0.08, help="time step, fraction of the Rayleigh time")
     p.add_argument("--settle-s", type=float, default=1.0)
+    p.add_argument("--plate-rolling-model", default="cdt", choices=("cdt", "epsd2"))
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--work", type=Path, required=True)
     a = p.parse_args()

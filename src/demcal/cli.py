@@ -164,6 +164,10 @@ def print_doe_summary(summary: dict) -> None:
 def print_least_squares_summary(summary: dict) -> None:
     print(f"calibration of {summary['study']} (least squares): targets {', '.join(summary['targets'])}")
     print(f"  {summary['iterations']} iteration(s); stopped: {summary['stopped']}")
+    if "predicted_chi2_next" in summary:
+        print(f"  chi2 {summary['chi2']:.4g}; the linear model's next step would reach {summary['predicted_chi2_next']:.4g} "
+              f"(sensitivities measured {summary['jacobian_measurements']}x, Broyden-updated "
+              f"{summary['broyden_updates']}x)")
     for name, value in summary["calibrated"].items():
         print(f"    {name:32s} {value:12.5g}")
     _print_verification_and_runs(summary)
@@ -338,7 +342,7 @@ def cmd_add_effect(args) -> int:
     for name, entry in change["parameters"].items():
         print(f"  {name}: " + ", ".join(f"{k} = {v}" for k, v in entry.items()))
     for name, start in change["starts"].items():
-        print(f"  {name}: starts from {start:.5g} (previous calibration)")
+        print(f"  {name}: starts from {start['start']:.5g} ({start['from']})")
     print("  next: demcal calibrate, then demcal compare / demcal ladder")
     return EXIT_OK
 

@@ -10,7 +10,8 @@ then edits study.toml in place (comments and layout kept, by tomlkit): the effec
 model.effects and its parameters into [parameters] with a calibration range (the registry's default
 unless --range is given) and a start value (the diagnosis's refitted magnitude when there is one, kept inside the range and
 off the effect's "off" value, from which a local method might never move). The
-previously calibrated parameters start from their calibrated values. The run store is shared: runs
+previously calibrated parameters start where the diagnosis's refit of that effect put them (else from
+their calibrated values). The run store is shared: runs
 are keyed by their full specification, so nothing is ever run twice across versions.
 """
 from __future__ import annotations
@@ -141,12 +142,14 @@ def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> di
         added[name] = dict(entry)
     starts = {}
     for name, setting in study.parameters.items():  # the calibrated ones continue from where they were
-        start = previous.get(name, predicted.get(name))
+        # the diagnosis's refit moved them together with the effect: start there, else where they were
+        start, source = (predicted[name], "the diagnosis's refit") if name in predicted else \
+            (previous.get(name), "previous calibration")
         if setting.calibrated and start is not None and setting.low <= start <= setting.high and name in params:
             value = params[name]
             if isinstance(value, dict):
                 value["start"] = float(f"{start:.6g}")
-                starts[name] = float(start)
+                starts[name] = {"start": float(start), "from": source}
     if "calibration" in doc and "factors" in doc["calibration"]:
         for name in EFFECTS[effect].off_values:
             doc["calibration"]["factors"].append(name)

@@ -55,7 +55,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         sens = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
         best = (values, sens.residual, sens.columns(names), float(np.nansum(sens.residual**2)), sens)
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
-        measurements, updates = 1, 0
+        measurements, updates, updated = 1, 0, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
             if float(np.nanmax(np.abs(best[1]))) <= self.cfg["tolerance_z"]:
                 stop = f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
@@ -85,12 +85,16 @@ class LeastSquaresCalibration(CalibrationMethod):
                 trust = min(1.0, trust * 1.5)
                 updates += 1
                 how = "Broyden update"
-            else:
+            elif updated:  # an updated model misled: measure the sensitivities afresh at the best point
                 trust /= 2.0
                 fresh = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
                 best = (values, fresh.residual, fresh.columns(names), best[3], fresh)
                 measurements += 1
                 how = "rejected: sensitivities measured again at the best point"
+            else:  # the sensitivities were measured there: only the trust region shrinks
+                trust /= 2.0
+                how = "rejected"
+            updated = accepted
             self._record(history, iteration, proposal, trial, chi2, accepted, trust, how)
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"

@@ -25,6 +25,7 @@ effect in at least one element.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
@@ -33,7 +34,7 @@ from ..errors import Problem, StudyInvalid
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
-from ..study import Study, model_problems
+from ..study import Study, TestDef, model_problems
 from .compare import trend_groups
 from .elements import Evaluator, calibrated_point, comparison_seeds, elements, values_by_element, write_result
 from .probes import make_probe, moot_tests, probe_points, setting
@@ -71,8 +72,9 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
     return chosen, refused
 
 
-def separating_geometries(study: Study, a: str, b: str) -> list[str]:
-    """Geometries on the study's solvers whose declared responses differ between effects a and b."""
+def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]:
+    """Geometries on the study's solvers whose declared responses differ between effects a and b, as
+    (geometry, why); those the study does not use yet first."""
     solvers = {t.solver for t in study.tests.values()}
     used = {t.geometry for t in study.tests.values()}
     out = []
@@ -83,8 +85,47 @@ def separating_geometries(study: Study, a: str, b: str) -> list[str]:
         if (ra or rb) and ra != rb:
             only = sorted(ra - rb) or sorted(rb - ra)
             who = a if ra - rb else b
-            out.append((name in used, f"{name} ({', '.join(only)} respond to {who} only; declared)"))
-    return [text for _, text in sorted(out)]
+            out.append((name in used, name, f"{name} ({', '.join(only)} respond to {who} only; declared)"))
+    return [(name, text) for _, name, text in sorted(out)]
+
+
+def _separating_test(study: Study, geometry: str) -> TestDef:
+    """A test of `geometry` at its documented small size, on a solver of the study."""
+    g = GEOMETRIES[geometry]
+    solver = sorted({t.solver for t in study.tests.values()} & set(g.solvers))[0]
+    return TestDef(f"separating_{geometry}", geometry, solver, {**g.defaults(), **dict(g.tiny_conditions)}, {},
+                   timeout_s=600.0)
+
+
+def _predicted_difference(evaluator: Evaluator, study: Study, tie: dict, rows: dict[str, dict],
+                          seeds: list[int]) -> None:
+    """Run the first separating test of a tie at both candidates' refitted points (real runs): the
+    difference the laboratory would see, per declared observable, in its unit."""
+    if not tie["separating"]:
+        return
+    geometry = tie["separating"][0][0]
+    test = _separating_test(study, geometry)
+    points = []
+    for effect in tie["effects"]:
+        variant = replace(study.with_effect(effect), tests={**study.tests, test.name: test})
+        row = rows[effect]
+        points.append((variant, {**row["_point"], **row["parameters"]}, [test.name]))
+    results = evaluator.run(points, seeds, label=f"diagnose: {geometry} to separate {' and '.join(tie['effects'])}")
+    g = GEOMETRIES[geometry]
+    units = {o.name: o.unit for o in g.observables}
+    observables = sorted(set(g.reveals.get(tie["effects"][0], ())) ^ set(g.reveals.get(tie["effects"][1], ())))
+    means = []
+    for got in results:
+        ok = [r.responses for r in got.get(test.name, []) if r.ok]
+        means.append({o: float(np.mean([v[o] for v in ok])) for o in observables
+                      if ok and all(isinstance(v.get(o), (int, float)) for v in ok)})
+    failures = sorted({f"{r.failure.reason.name.lower()}: {r.failure.message}" for got in results for rs in got.values()
+                       for r in rs if not r.ok})
+    tie["predicted_difference"] = {
+        "test": geometry, "conditions": dict(g.tiny_conditions), "seeds": seeds, "failures": failures,
+        "values": {o: {tie["effects"][0]: means[0].get(o), tie["effects"][1]: means[1].get(o), "unit": units[o]}
+                   for o in observables if o in means[0] and o in means[1]},
+        "runs": len({r.key for got in results for rs in got.values() for r in rs})}
 
 
 def _chosen_candidates(study: Study, candidates: list[str] | None) -> tuple[list[str], dict[str, str]]:
@@ -114,6 +155,11 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     refit_seeds = [REFIT_SEED_BASE + i for i in range(1, len(seeds) + 1)]
     _refit(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items)
+    rows = {c["effect"]: {**c, "_point": {**point, **c["recalibrated"]}} for c in result["candidates"]}
+    for tie in result["indistinguishable"]:
+        _predicted_difference(evaluator, study, tie, rows, refit_seeds)
+    result["verdict"] = _tie_text(result)
+    result.pop("verdict_template")
     for c in result["candidates"]:
         c["runs"] = {"probes": probe_runs[c["effect"]], "refit": next(h.runs for h in hypotheses
                                                                       if h.name == c["effect"])}
@@ -282,15 +328,17 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
     ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["chi2_after"]))
     ties = _ties(study, ranked, items)
     kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
-    return {"study": study.name, "effects": list(study.model.effects), "elements": names,
+    out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
             "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
             "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
             "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
             "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
             "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
-            "candidates": ranked, "indistinguishable": ties, "verdict": verdict, "verdict_kind": kind,
+            "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
             "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
                                          for j, u in enumerate(calibrated)}}
+    out["verdict"] = _tie_text(out)
+    return out
 
 
 def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
@@ -308,7 +356,8 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
             out.append({"effects": [best["effect"], other["effect"]], "chi2_gap": gap,
                         "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
                         "moved_by_one_only": measured,
-                        "separating_tests": separating_geometries(study, best["effect"], other["effect"])})
+                        "separating": separating_geometries(study, best["effect"], other["effect"])})
+            out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
     return out
 
 
@@ -336,16 +385,35 @@ def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: 
             f"{baseline['chi2_best']:.3g} without it)")
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
-        tests = sorted({s for t in ties for s in t["separating_tests"]})
-        text = (f"Cannot be told apart with these tests: {best['effect']} and {', '.join(other)} (refit chi2 "
-                f"within noise of each other)" + (f"; a test that would separate them: {'; or '.join(tests)}"
-                                                   if tests else "; no test in the library is declared to separate them"))
-        return "indistinguishable", text + "." + trend_note + note
+        text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
+                f"chi2 within noise of each other)")
+        return "indistinguishable", text + "{separating}." + trend_note + note
     if not best["within_noise_after"]:
         text += ("; it explains only part of the misfit: after it, "
                  + ", ".join(f"{k} (z {v:+.1f})" for k, v in best["z_after"].items() if abs(v) > 2.0)
                  + " still exceed noise, so more is missing or the tests' conditions differ")
     return "missing", text + "." + trend_note + note
+
+
+def _tie_text(d: dict) -> str:
+    """The verdict with the separating test of each tie and the difference it would show."""
+    template = d["verdict_template"]
+    if "{separating}" not in template:
+        return template
+    parts = []
+    for t in d["indistinguishable"]:
+        if not t["separating_tests"]:
+            parts.append(f"no test in the library is declared to separate {' and '.join(t['effects'])}")
+            continue
+        diff = t.get("predicted_difference", {})
+        shown = "; ".join(f"{o} {v[t['effects'][0]]:.3g} vs {v[t['effects'][1]]:.3g} {v['unit']}"
+                          for o, v in diff.get("values", {}).items())
+        if shown:
+            shown = f": at the two refitted points it gives {shown} (real runs, {diff['runs']})"
+        elif diff.get("failures"):
+            shown = f" (its runs at the refitted points failed: {'; '.join(diff['failures'])})"
+        parts.append(f"add {t['separating_tests'][0]}{shown}")
+    return template.replace("{separating}", "; " + "; ".join(parts))
 
 
 def diagnosis_markdown(d: dict) -> str:

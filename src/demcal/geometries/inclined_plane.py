@@ -40,7 +40,7 @@ class InclinedPlane(Geometry):
         Observable("sliding_onset_angle_deg", "deg", "tilt at which the clump starts to slide (atan mu_pw)"),
         Observable("rolling_onset_angle_deg", "deg", "tilt at which the sphere starts to roll (atan mu_r)"),
     )
-    tiny_conditions = {"angle_step_deg": 0.5, "max_angle_deg": 35.0}
+    tiny_conditions = {"angle_step_deg": 0.5, "max_angle_deg": 40.0}
 
     def context(self, spec) -> dict:
         c, mat = spec.conds, spec.mat
