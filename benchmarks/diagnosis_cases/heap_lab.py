@@ -8,7 +8,10 @@ fixed time. What differs from demcal's model on purpose (model-form differences 
   demcal uses a primitive plane with the elastic-plastic spring-dashpot (`epsd2`);
 - rolling resistance between particles, when the material has it, is `cdt` too (demcal: `epsd2`);
 - cohesion, when the material has it, is `sjkr2` (demcal: `sjkr`);
-- time step 8 % of the Rayleigh time (demcal: 10 %), fixed settling times (demcal: until at rest);
+- a size spread, when the material has one, is three classes of equal mass (demcal: five classes of
+  equal number);
+- the time step a fraction of the Rayleigh time (`--dt-fraction`; the cases: 15 %, their studies 20 %),
+  fixed settling times (demcal: until at rest);
 - the angle: photographs from three directions 60 degrees apart, the silhouette in columns one
   particle diameter wide, a line through each flank between 20 % and 80 % of the apex height, the
   mean of the six flanks (demcal: two directions 90 degrees apart, its own silhouette sampling,
