@@ -94,11 +94,16 @@ def one(case: Path, seed: int, commit: str) -> dict:
             "demcal_commit": commit}
 
 
+def first(record: dict) -> bool:
+    """The truth ranked first and beyond noise (a confident verdict or a tie it heads)."""
+    return record["ranked"][:1] == [record["truth"]] and record["beyond_noise_first"]
+
+
 def hit(record: dict) -> bool:
+    """A null case judged "nothing"; an effect case judged "missing" with the truth first."""
     if record["null"]:
         return record["verdict_kind"] == "nothing"
-    return record["verdict_kind"] == "missing" and record["ranked"][:1] == [record["truth"]] \
-        and record["beyond_noise_first"]
+    return record["verdict_kind"] == "missing" and first(record)
 
 
 def _pair(record: dict, key: str, digits: int) -> str:
@@ -106,15 +111,17 @@ def _pair(record: dict, key: str, digits: int) -> str:
 
 
 def table(records: list[dict]) -> str:
-    lines = ["| case | truth | seeds | hits | verdicts | truth's rank | max abs z before -> after | "
-             "weighted error before -> after | runs (median) | wall s (median) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| case | truth | seeds | hits | truth first, beyond noise | verdicts | truth's rank | max abs z before -> "
+             "after | weighted error before -> after | runs (median) | wall s (median) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     by: dict[str, list[dict]] = {}
     for r in records:
         by.setdefault(r["case"], []).append(r)
     for case, rs in sorted(by.items()):
         ranks = [str(r["ranked"].index(r["truth"]) + 1) if r["truth"] in r["ranked"] else "-" for r in rs]
         med = lambda k: sorted(r[k] for r in rs)[len(rs) // 2]  # noqa: E731
-        lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | "
+        firsts = "-" if rs[0]["null"] else str(sum(first(r) for r in rs))
+        lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | {firsts} | "
                      f"{', '.join(r['verdict_kind'] for r in rs)} | {', '.join(ranks)} | "
                      f"{', '.join(_pair(r, 'max_abs_z', 1) for r in rs)} | "
                      f"{', '.join(_pair(r, 'weighted_error', 2) for r in rs)} | "
@@ -122,6 +129,7 @@ def table(records: list[dict]) -> str:
     effect = [r for r in records if not r["null"]]
     null = [r for r in records if r["null"]]
     lines += ["", f"Hidden effect ranked first, beyond noise, verdict 'missing': {sum(map(hit, effect))} of {len(effect)}; "
+              f"ranked first and beyond noise (a tie included): {sum(map(first, effect))} of {len(effect)}; "
               f"'nothing missing' on null cases: {sum(map(hit, null))} of {len(null)}; confident wrong answers: "
               f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}."]
     return "\n".join(lines)
