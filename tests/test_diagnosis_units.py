@@ -47,7 +47,7 @@ def test_z_score_and_weighted_error_by_hand():
 
 def test_linear_fit_respects_bounds_a_candidate_cannot_go_below_off():
     r = np.array([3.0, -1.0])
-    u = Unknown("mu_r", 0.0, 0.0, 1.0, 0.25, effect="rolling_resistance")
+    u = Unknown("mu_r", 0.0, 0.0, 1.0, 0.25)
     helps = linear_fit(r, np.array([[-3.0], [1.0]]), [u])  # switching it on cancels the residual
     assert helps.step[0] == pytest.approx(1.0) and helps.chi2 == pytest.approx(0.0, abs=1e-12)
     wrong_way = linear_fit(r, np.array([[3.0], [-1.0]]), [u])  # it would need a negative value

@@ -77,7 +77,8 @@ class LeastSquaresCalibration(CalibrationMethod):
             chi2 = float(np.nansum(trial.residual**2))
             accepted = chi2 < best[3]
             if accepted:  # Broyden: make the linear model exact along the step just taken
-                step = np.array([self._unknowns(proposal)[k].x0 - unknowns[k].x0 for k in range(len(unknowns))])
+                # the step as the coded coordinates of the point run (the values rendered), not the proposed one
+                step = np.array([n.x0 - u.x0 for n, u in zip(self._unknowns(proposal), unknowns)])
                 ok = np.isfinite(trial.residual) & np.isfinite(r)
                 change = np.where(ok, trial.residual - r, 0.0)
                 columns = columns + np.outer(change - columns @ step, step) / max(float(step @ step), 1e-12)

@@ -36,7 +36,8 @@ from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study, TestDef, model_problems
 from .compare import trend_groups
-from .elements import Evaluator, calibrated_point, comparison_seeds, elements, values_by_element, write_result
+from .elements import (Evaluator, calibrated_point, comparison_seeds, distinct_runs, element_means, elements,
+                       failures_of, values_by_element, write_result)
 from .probes import make_probe, moot_tests, probe_points, setting
 from .refit import ROUNDS, TRUST, Hypothesis, chi2_noise_sd, propose, score, surrogate_z
 from .sensitivity import calibrated_unknown, measure
@@ -97,8 +98,8 @@ def _separating_test(study: Study, geometry: str) -> TestDef:
                    timeout_s=600.0)
 
 
-def _predicted_difference(evaluator: Evaluator, study: Study, tie: dict, rows: dict[str, dict],
-                          seeds: list[int]) -> None:
+def _predicted_difference(evaluator: Evaluator, study: Study, point: dict[str, float], tie: dict,
+                          rows: dict[str, dict], seeds: list[int]) -> None:
     """Run the first separating test of a tie at both candidates' refitted points (real runs): the
     difference the laboratory would see, per declared observable, in its unit."""
     if not tie["separating"]:
@@ -109,7 +110,7 @@ def _predicted_difference(evaluator: Evaluator, study: Study, tie: dict, rows: d
     for effect in tie["effects"]:
         variant = replace(study.with_effect(effect), tests={**study.tests, test.name: test})
         row = rows[effect]
-        points.append((variant, {**row["_point"], **row["parameters"]}, [test.name]))
+        points.append((variant, {**point, **row["recalibrated"], **row["parameters"]}, [test.name]))
     results = evaluator.run(points, seeds, label=f"diagnose: {geometry} to separate {' and '.join(tie['effects'])}")
     g = GEOMETRIES[geometry]
     units = {o.name: o.unit for o in g.observables}
@@ -125,7 +126,7 @@ def _predicted_difference(evaluator: Evaluator, study: Study, tie: dict, rows: d
         "test": geometry, "conditions": dict(g.tiny_conditions), "seeds": seeds, "failures": failures,
         "values": {o: {tie["effects"][0]: means[0].get(o), tie["effects"][1]: means[1].get(o), "unit": units[o]}
                    for o in observables if o in means[0] and o in means[1]},
-        "runs": len({r.key for got in results for rs in got.values() for r in rs})}
+        "runs": distinct_runs(*results)}
 
 
 def _chosen_candidates(study: Study, candidates: list[str] | None) -> tuple[list[str], dict[str, str]]:
@@ -155,9 +156,9 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     refit_seeds = [REFIT_SEED_BASE + i for i in range(1, len(seeds) + 1)]
     _refit(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items)
-    rows = {c["effect"]: {**c, "_point": {**point, **c["recalibrated"]}} for c in result["candidates"]}
+    rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
-        _predicted_difference(evaluator, study, tie, rows, refit_seeds)
+        _predicted_difference(evaluator, study, point, tie, rows, refit_seeds)
     result["verdict"] = _tie_text(result)
     result.pop("verdict_template")
     for c in result["candidates"]:
@@ -184,9 +185,8 @@ def _probes(evaluator: Evaluator, study: Study, point: dict[str, float], allowed
     for c in allowed:
         mine = [r for r, o in zip(results[1:], owner) if o == c]
         values = [values_by_element(r, items) for r in mine]
-        failures = sorted({f"{t}: {r.failure}" for got in mine for t, rs in got.items() for r in rs if not r.ok})
-        probes[c] = make_probe(c, base_values, values, items, failures)
-        runs[c] = len({r.key for got in mine for rs in got.values() for r in rs})
+        probes[c] = make_probe(c, base_values, values, items, sorted({f for got in mine for f in failures_of(got)}))
+        runs[c] = distinct_runs(*mine)
     return probes, runs
 
 
@@ -212,13 +212,10 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
             points.append((variant, values, list(study.tests)))
         results = evaluator.run(points, seeds, label=f"diagnose: refit round {k + 1} of {ROUNDS}")
         for h, ev, runs in zip(hypotheses, proposals, results):
-            values = values_by_element(runs, items)
-            means = np.array([float(np.nanmean(values[e.name])) if np.isfinite(values[e.name]).any() else math.nan
-                              for e in items])
-            score(ev, means, measured, sigma, required)
-            ev.failures = sorted({f"{t}: {x.failure}" for t, rs in runs.items() for x in rs if not x.ok})
+            score(ev, element_means(values_by_element(runs, items), items), measured, sigma, required)
+            ev.failures = failures_of(runs)
             h.evaluations.append(ev)
-            h.runs += len({x.key for rs in runs.values() for x in rs})
+            h.runs += distinct_runs(runs)
             best = h.best
             if best is not None and math.isfinite(best.chi2):  # the surrogate made exact at the best real point
                 gap = best.z - surrogate_z(r, jw, sigma, x0, h.probe, best.coded, best.magnitude)
@@ -227,7 +224,7 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
 
 def _tau(sens) -> np.ndarray:
     """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
-    n = max(1, len(next(iter(sens.base_values.values()))) if sens.base_values else 1)
+    n = max((len(v) for v in sens.base_values.values()), default=1)
     return sens.sim_std / math.sqrt(n) / sens.sigma
 
 
@@ -275,10 +272,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
     chi2_now = float(np.sum(r[finite] ** 2))
     base = hypotheses[0]
     base_row = _hypothesis_row(base, items, calibrated, n, p)
-    z0 = base.best.z if base.best is not None else r
-    chi2_0 = min(base_row["chi2_after"], chi2_now)
-    if chi2_now <= base_row["chi2_after"]:
-        z0 = r
+    z0, chi2_0 = (base.best.z, base.best.chi2) if base_row["chi2_after"] < chi2_now else (r, chi2_now)
     sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau)
     converge_threshold = max(float(chi2_dist.ppf(0.99, max(p, 1))), 3.0 * math.hypot(sd_now, sd_0))
     base_row.update({"chi2_now": chi2_now, "chi2_best": chi2_0, "improvement": chi2_now - chi2_0,

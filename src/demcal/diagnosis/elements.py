@@ -137,6 +137,17 @@ def values_by_element(runs: dict[str, list[RunResult]], items: list[Element]) ->
     return out
 
 
+def element_means(values: dict[str, np.ndarray], items: list[Element]) -> np.ndarray:
+    """Per element, the mean over its seeds' values (NaN when none gave it)."""
+    return np.array([float(np.nanmean(values[e.name])) if np.isfinite(values[e.name]).any() else math.nan
+                     for e in items])
+
+
+def distinct_runs(*runs: dict[str, list[RunResult]]) -> int:
+    """How many distinct solver runs (content hashes) stand behind these runs per test."""
+    return len({r.key for got in runs for rs in got.values() for r in rs})
+
+
 def failures_of(runs: dict[str, list[RunResult]]) -> list[str]:
     return sorted({f"{test}: {r.failure}" for test, got in runs.items() for r in got if not r.ok})
 

@@ -26,6 +26,7 @@ from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study
 from .elements import Element
+from .sensitivity import paired_change
 
 MAGNITUDES = (0.25, 0.5, 1.0)
 SEEN_T = 2.5
@@ -106,11 +107,6 @@ def make_probe(effect: str, base_values: dict[str, np.ndarray], probe_values: li
             got = values.get(e.name, np.array([]))
             if not len(got):  # moot: not run, no change
                 continue
-            diff = got - base_values[e.name]
-            diff = diff[np.isfinite(diff)]
-            if len(diff):
-                shift[k, m + 1, i] = float(np.mean(diff))
-                se[k, m + 1, i] = float(np.std(diff, ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else 0.0
-            else:
-                shift[k, m + 1, i] = math.nan
+            change = paired_change(got, base_values[e.name])
+            shift[k, m + 1, i], se[k, m + 1, i] = change if change is not None else (math.nan, 0.0)
     return Probe(effect, names, np.array((0.0,) + MAGNITUDES), shift, se, failures)

@@ -1,8 +1,8 @@
 """Refits with real solver runs: what the current model, and the model with each candidate effect, can
 reach when its parameters are fitted again together.
 
-Each hypothesis (the baseline: the calibrated parameters alone; a candidate: those plus the effect's
-magnitude along its ray) gets the same budget of ROUNDS real evaluations. A round proposes a point from
+Each hypothesis (the baseline: the calibrated parameters alone; a candidate: those plus the magnitude
+of each of the effect's parameters) gets the same budget of ROUNDS real evaluations. A round proposes a point from
 a surrogate and runs it on every test with fresh seeds (never the calibration's or the comparison's):
 
     z(dx, a) = r + J dx + sum_k G_k(a_k) / sigma + delta
@@ -12,7 +12,8 @@ r the residual at the calibrated point, J the measured sensitivities to the cali
 (linear between the probed magnitudes: cohesion's threshold and other non-linear responses are in G,
 not a tangent), delta the offset that makes the surrogate exact at the best real point so far (0 in
 the first round). The magnitudes are searched on a grid, the calibrated parameters by bounded linear
-least squares inside a trust region around the best point so far. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
+least squares inside a trust region around the best point so far. The reported chi2 of a hypothesis
+is the lowest *measured* one of its rounds.
 """
 from __future__ import annotations
 

@@ -1,10 +1,8 @@
 """Local sensitivities of the elements to parameters, measured with real solver runs.
 
-Parameters are moved in *scaled* units so that one number means the same for all of them:
-- a calibrated parameter in coded units of its calibration range (-1 = low, +1 = high; log10 for a log
-  range), bounded by the range;
-- a candidate effect's parameter as the fraction of the way from its "off" value to the high end of the
-  registry's default range (0 = off, 1 = the high end), bounded to [0, 1].
+Calibrated parameters are moved in coded units of their calibration range (-1 = low, +1 = high; log10
+for a log range), bounded by the range, so that one number means the same for all of them. (Candidate
+effects are probed at several magnitudes instead: probes.py.)
 
 Finite differences use common random numbers: the base point and each perturbed point run with the
 same seeds, and the derivative is the mean of the per-seed differences, so the seed-to-seed scatter of
@@ -20,10 +18,9 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from ..calibrate.designs import Factor
-from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study
-from .elements import Element, Evaluator, values_by_element
+from .elements import Element, Evaluator, element_means, failures_of, values_by_element
 
 SIGMA_FLOOR = 1e-9  # relative: an element with no uncertainty at all still gets a finite weight
 
@@ -35,10 +32,9 @@ class Unknown:
     lower: float
     upper: float
     step: float  # finite-difference step (scaled), pointing into the bounds
-    factor: Factor | None = None  # calibrated: its range
-    off: float = 0.0  # candidate: off value and the high end of the default range
+    factor: Factor | None = None  # its calibration range (None: x is the value itself, between off and high)
+    off: float = 0.0
     high: float = 1.0
-    effect: str = ""  # "" for a calibrated parameter
 
     def actual(self, x: float) -> float:
         if self.factor is not None:
@@ -54,12 +50,15 @@ def calibrated_unknown(study: Study, name: str, value: float, step: float) -> Un
     return Unknown(name, x0, -1.0, 1.0, h, factor=factor)
 
 
-def candidate_unknowns(effect: str, step: float = 0.25) -> list[Unknown]:
-    out = []
-    for name, off in EFFECTS[effect].off_values.items():
-        high = PARAMETERS[name].default_range[1]
-        out.append(Unknown(name, 0.0, 0.0, 1.0, step, off=off, high=high, effect=effect))
-    return out
+def paired_change(got: np.ndarray, base: np.ndarray) -> tuple[float, float] | None:
+    """Mean of the per-seed differences got - base (common random numbers) and its standard error;
+    None when no seed gave both."""
+    diff = got - base
+    diff = diff[np.isfinite(diff)]
+    if not len(diff):
+        return None
+    se = float(np.std(diff, ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else 0.0
+    return float(np.mean(diff)), se
 
 
 @dataclass
@@ -95,18 +94,10 @@ class Sensitivity:
 
 
 def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
-            items: list[Element], seeds: list[int], label: str,
-            variants: dict[str, Study] | None = None) -> Sensitivity:
-    """Run the base point and one perturbed point per unknown (all at once) and difference them.
-    variants: effect -> the study with that effect switched on (for candidate unknowns). A test on which
-    an effect is moot (its geometry says it cannot change the responses) is not run: sensitivity 0."""
-    variants = variants or {}
+            items: list[Element], seeds: list[int], label: str) -> Sensitivity:
+    """Run the base point and one perturbed point per unknown (all at once) and difference them."""
     tests = list(study.tests)
-    points = [(study, base, tests)]
-    for u in unknowns:
-        variant = variants.get(u.effect, study) if u.effect else study
-        run_tests = [t for t in tests if not (u.effect and _moot(study, t, u.effect))]
-        points.append((variant, {**base, u.name: u.actual(u.x0 + u.step)}, run_tests))
+    points = [(study, base, tests)] + [(study, {**base, u.name: u.actual(u.x0 + u.step)}, tests) for u in unknowns]
     results = evaluator.run(points, seeds, label=label)
     base_values = values_by_element(results[0], items)
     n_e, n_u = len(items), len(unknowns)
@@ -117,32 +108,18 @@ def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns
         values = values_by_element(results[j + 1], items)
         for i, e in enumerate(items):
             got = values[e.name]
-            if not len(got):
-                continue  # moot: not run
-            diff = got - base_values[e.name]
-            diff = diff[np.isfinite(diff)]
-            if len(diff):
-                jac[i, j] = float(np.mean(diff)) / u.step
-                se[i, j] = float(np.std(diff, ddof=1) / math.sqrt(len(diff))) / abs(u.step) if len(diff) > 1 else 0.0
+            change = paired_change(got, base_values[e.name])
+            if change is not None:
+                jac[i, j], se[i, j] = change[0] / u.step, change[1] / abs(u.step)
             if np.isfinite(got).sum() > 1:
                 pooled[i].append(float(np.nanvar(got, ddof=1)))
-    mean = np.array([float(np.nanmean(base_values[e.name])) if np.isfinite(base_values[e.name]).any() else math.nan
-                     for e in items])
+    mean = element_means(base_values, items)
     sim_std = np.array([math.sqrt(np.mean(p)) if p else 0.0 for p in pooled])
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
     sigma = np.maximum(np.sqrt(meas_std**2 + sim_std**2), floor)
-    failures = sorted({f for r in results for f in _failure_texts(r)})
+    failures = sorted({f for r in results for f in failures_of(r)})
     return Sensitivity(items, unknowns, base_values, mean, sim_std, sigma, jac, se, failures)
-
-
-def _moot(study: Study, test: str, effect: str) -> bool:
-    from ..geometries import GEOMETRIES
-    return GEOMETRIES[study.tests[test].geometry].is_moot(effect)
-
-
-def _failure_texts(runs) -> list[str]:
-    return [f"{test}: {r.failure}" for test, got in runs.items() for r in got if not r.ok]
 
 
 @dataclass
