@@ -1,4 +1,4 @@
-"""Run the four paper example studies end to end and print what each took (issue 8).
+"""Run the four paper example studies end to end and print what each took.
 
     .venv/bin/python benchmarks/example_studies.py [--mode quick|full] [--studies wine-lees,mussel-shell,...]
                                                    [--fresh] [--workers N]

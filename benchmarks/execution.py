@@ -1,4 +1,4 @@
-"""Execution benchmarks (issue 7): overhead, parallel efficiency, cache, load. Prints measured ratios.
+"""Execution benchmarks: overhead, parallel efficiency, cache, load. Prints measured ratios.
 
     .venv/bin/python benchmarks/execution.py [--runs 10] [--load 200] [--repeats 3]
 

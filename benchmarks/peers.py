@@ -1,4 +1,4 @@
-"""The peer tools on benchmarks/sample_efficiency.py's problem, driving demcal's runner (issue 5).
+"""The peer tools on benchmarks/sample_efficiency.py's problem, driving demcal's runner.
 
 ACCES (PyPI `coexist`, CMA-ES) and GrainLearning (PyPI `grainlearning`, sequential Monte Carlo) pin
 their own numpy, so they live in their own virtual environment and call demcal's runner through the

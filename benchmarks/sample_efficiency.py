@@ -1,4 +1,4 @@
-"""Sample efficiency of demcal's calibration methods on a problem with a known answer (issue 5).
+"""Sample efficiency of demcal's calibration methods on a problem with a known answer.
 
     .venv/bin/python benchmarks/sample_efficiency.py [--seeds 3] [--methods doe,least_squares,tpe,cmaes,surrogate]
 
