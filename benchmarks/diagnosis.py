@@ -135,10 +135,17 @@ def table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cases", help="comma-separated case folders (default: every case with measured sets)")
-    p.add_argument("--seeds", default="1,2,3")
+    p.add_argument("--seeds", default="1,2,3", type=_seeds, help="comma-separated measured-set numbers")
     p.add_argument("--table", action="store_true", help="print the table of the committed records and stop")
     a = p.parse_args()
     records = json.loads(RESULTS.read_text()) if RESULTS.is_file() else []
@@ -147,10 +154,15 @@ def main() -> int:
         return 0
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             cwd=HERE).stdout.strip()
-    cases = [CASES / c for c in a.cases.split(",")] if a.cases else \
-        sorted(c for c in CASES.iterdir() if (c / "truth.json").is_file())
+    known = sorted(c.name for c in CASES.iterdir() if (c / "truth.json").is_file())
+    asked = a.cases.split(",") if a.cases else known
+    unknown = [c for c in asked if c not in known]
+    if unknown:
+        print(f"error: --cases: no such case {', '.join(unknown)} (allowed: {', '.join(known)})", file=sys.stderr)
+        return 2
+    cases = [CASES / c for c in asked]
     for case in cases:
-        for seed in (int(s) for s in a.seeds.split(",")):
+        for seed in a.seeds:
             if not (case / "measured" / f"seed-{seed}.json").is_file():
                 print(f"{case.name} seed {seed}: no measured set (make it with make_case.py)", flush=True)
                 continue

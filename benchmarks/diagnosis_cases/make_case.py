@@ -91,7 +91,14 @@ def main() -> int:
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
-    make(HERE / a.case, [int(s) for s in a.seeds.split(",")], a.workers)
+    known = sorted(c.name for c in HERE.iterdir() if (c / "case.toml").is_file())
+    if a.case not in known:
+        p.error(f"CASE: no such case {a.case!r} (allowed: {', '.join(known)})")
+    try:
+        seeds = [int(v) for v in a.seeds.split(",")]
+    except ValueError:
+        p.error(f"--seeds: expected comma-separated whole numbers, got {a.seeds!r}")
+    make(HERE / a.case, seeds, a.workers)
     return 0
 
 
