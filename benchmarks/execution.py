@@ -12,10 +12,20 @@ repeated and the median is quoted, and ratios are taken between runs made side b
 - cache: the same batch again: solver runs started (goal 0) and wall time.
 - load: a batch of --load runs through the local executor and a Dask LocalCluster: completed =
   submitted, failures counted with reasons, peak memory (max RSS) of the orchestrating process.
+- fault: the same --load runs through `demcal batch --workers 2`, once without faults and once while a
+  chaos thread SIGKILLs random solver processes, SIGKILLs demcal itself twice (the batch is started
+  again each time: the resume), removes a run folder while its solver runs, and cuts two finished
+  result.json files in half; then the batch is run again until it completes. Reported: runs requested,
+  completed, failed with a reason, lost (must be 0), re-run, wall time against the fault-free batch.
+  The record is written to benchmarks/results/fault.json.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import random
+import signal
+import threading
 import os
 import resource
 import shutil
@@ -179,12 +189,133 @@ def load_test(root: Path, n: int, executor: str) -> dict:
             "peak_rss_mb": peak / 1024, "rss_before_mb": before / 1024}
 
 
+def solver_processes_in(store: Path) -> list[int]:
+    """PIDs of processes whose working directory is inside the store (the solvers demcal started)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if str(store.resolve()) in os.readlink(entry / "cwd"):
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
+def _kill(pid: int) -> bool:
+    try:
+        os.kill(pid, signal.SIGKILL)
+        return True
+    except ProcessLookupError:
+        return False
+
+
+class Chaos(threading.Thread):
+    """Faults while the batch runs: solver SIGKILLs every 1-3 s, a run folder removed mid-run, two finished
+    result.json files cut in half. The kills of demcal itself are made by `fault`, which restarts it."""
+
+    def __init__(self, store: Path, seed: int = 7):
+        super().__init__(daemon=True)
+        self.store, self.rng, self.stop = store, random.Random(seed), threading.Event()
+        self.solver_kills = self.removed = 0
+        self.corrupted: list[str] = []
+
+    def run(self) -> None:
+        while not self.stop.wait(self.rng.uniform(1.0, 3.0)):
+            pids = solver_processes_in(self.store)
+            if pids and self.rng.random() < 0.6:
+                self.solver_kills += _kill(self.rng.choice(pids))
+            running = [p for p in self.store.glob("*.claim")]
+            if running and not self.removed and self.rng.random() < 0.3:
+                shutil.rmtree(self.store / running[0].name.removesuffix(".claim"), ignore_errors=True)
+                self.removed += 1
+            finished = sorted(self.store.glob("*/result.json"))
+            if len(finished) > 20 and len(self.corrupted) < 2 and self.rng.random() < 0.3:
+                path = self.rng.choice(finished)
+                if path.parent.name not in self.corrupted:
+                    path.write_text(path.read_text()[: len(path.read_text()) // 2])
+                    self.corrupted.append(path.parent.name)
+
+
+def _finished(store: Path) -> dict[str, int]:
+    """Completed runs: key -> result.json's modification time (a re-run would change it)."""
+    out = {}
+    for path in store.glob("*/result.json"):
+        try:
+            if json.loads(path.read_text())["ok"]:
+                out[path.parent.name] = path.stat().st_mtime_ns
+        except (OSError, ValueError, KeyError):
+            continue
+    return out
+
+
+def _batch(study: Path, points: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "demcal.cli", "batch", str(study), "--table", str(points),
+                             "--workers", "2", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def fault(root: Path, n: int) -> dict:
+    clean = make_study(root / "fault-free")
+    points = table(clean, n, offset=700)
+    start = time.perf_counter()
+    _batch(clean, points).wait()
+    fault_free = time.perf_counter() - start
+
+    study = make_study(root / "faults")
+    points = table(study, n, offset=700)
+    store = study / "runs"
+    chaos = Chaos(store)
+    chaos.start()
+    start = time.perf_counter()
+    demcal_kills, interrupted, passes = 0, 0, 0
+    kept: dict[str, int] = {}  # runs finished when demcal was killed: they must never run again
+    for kill_at in (n // 5, n // 2):  # SIGKILL demcal itself twice, once a share of the runs has finished
+        process = _batch(study, points)
+        passes += 1
+        while process.poll() is None and len(list(store.glob("*/result.json"))) < kill_at:
+            time.sleep(0.05)
+        if process.poll() is None:
+            interrupted += len(list(store.glob("*.claim")))
+            process.send_signal(signal.SIGKILL)
+            process.wait()
+            demcal_kills += 1
+            kept.update(_finished(store))
+        time.sleep(0.5)
+        orphans = solver_processes_in(store)
+        assert not orphans, f"solvers outlived a SIGKILL of demcal: {orphans}"
+    process = _batch(study, points)  # the resume, under the chaos thread still
+    passes += 1
+    process.wait()
+    chaos.stop.set()
+    chaos.join()
+    code = None
+    while code != 0 and passes < 8:  # then to completion: failed runs (killed solvers) are run again
+        process = _batch(study, points)
+        passes += 1
+        code = process.wait()
+    wall = time.perf_counter() - start
+    import csv
+    with open(study / "batch" / f"{points.stem}-results.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    results = [json.loads(p.read_text()) for p in store.glob("*/result.json")]
+    rerun = sum(len(r.get("previous_failures", [])) for r in results) + len(list(store.glob("*.corrupt-*")))
+    failed = Counter(r["reason"] for r in rows if r["ok"] != "True")
+    now = _finished(store)
+    lost = [k for k, mtime in kept.items() if k not in chaos.corrupted and now.get(k) != mtime]
+    unaccounted = [r for r in rows if r["ok"] != "True" and not r["reason"]]
+    return {"requested": n, "completed": sum(1 for r in rows if r["ok"] == "True"), "failed_with_reason": dict(failed),
+            "lost": len(lost) + len(unaccounted) + (n - len(rows)), "re_run": rerun + interrupted + chaos.removed, "solver_kills": chaos.solver_kills,
+            "demcal_kills": demcal_kills, "run_folders_removed": chaos.removed,
+            "results_corrupted": len(chaos.corrupted), "batch_passes": passes, "wall_s": round(wall, 1),
+            "fault_free_wall_s": round(fault_free, 1), "wall_ratio": round(wall / fault_free, 3)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=10, help="runs in the overhead comparison")
     parser.add_argument("--load", type=int, default=200, help="runs in the load test")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--only", default="overhead,parallel,cache,load", help="comma-separated parts to run")
+    parser.add_argument("--only", default="overhead,parallel,cache,load,fault", help="comma-separated parts to run")
     args = parser.parse_args()
     args.only = args.only.split(",")
     root = Path(tempfile.mkdtemp(prefix="demcal-bench-exec-"))
@@ -223,6 +354,12 @@ def main() -> None:
         r = load_test(root, args.load, executor)
         print(f"load ({executor}): submitted {r['submitted']}, completed {r['completed']}, failed {r['failed'] or 0}, "
               f"{r['wall_s']:.1f} s, peak RSS of the orchestrating process {r['peak_rss_mb']:.0f} MB")
+    if "fault" in args.only:
+        record = fault(root, args.load)
+        print("fault: " + ", ".join(f"{k} {v}" for k, v in record.items()))
+        out = REPO / "benchmarks" / "results" / "fault.json"
+        out.write_text(json.dumps({"machine_cores": os.cpu_count(), **record}, indent=2) + "\n")
+        print(f"fault record written to {out.relative_to(REPO)}")
     shutil.rmtree(root, ignore_errors=True)
 
 

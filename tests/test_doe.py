@@ -14,9 +14,7 @@ from demcal.calibrate.solve import solve
 
 from conftest import demcal
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference"
-if not REFERENCE.exists():  # CI lays shared/ beside the clone; keep a copy of the two tables here too
-    REFERENCE = Path(__file__).parent / "golden"
+REFERENCE = Path(__file__).parent / "golden"  # the two published tables, as the example studies hold them
 
 
 def factors(k, log=False):

@@ -228,3 +228,29 @@ def test_no_listening_socket_during_a_solver_run(tmp_path, solver):
         time.sleep(0.05)
     assert process.returncode == 0
     assert samples > 0, "the solver process was never seen running"
+
+
+def test_a_calibration_killed_mid_stage_resumes_to_the_uninterrupted_summary(tmp_path):
+    from test_calibrate_real import DROP_STUDY as CALIBRATION_STUDY
+    study_text = CALIBRATION_STUDY.replace("MEASURED", "0.6")
+    whole = write_study(tmp_path / "whole", study_text)
+    expected = json.loads(demcal("calibrate", str(whole), "--json", "--workers", "1", check=True).stdout)
+
+    killed = write_study(tmp_path / "killed", study_text)
+    store = killed / "runs"
+    process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "calibrate", str(killed), "--workers", "1",
+                                "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 600  # a wait for a state, not a time limit
+    def mid_stage() -> bool:  # some screening runs done, one under way
+        return len(list(store.glob("*/result.json"))) >= 3 and bool(list(store.glob("*.claim")))
+    while time.monotonic() < deadline and process.poll() is None and not mid_stage():
+        time.sleep(0.02)
+    assert process.poll() is None, process.stderr.read().decode()
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    done = {p.parent.name: p.stat().st_mtime_ns for p in store.glob("*/result.json")}
+
+    resumed = json.loads(demcal("calibrate", str(killed), "--json", "--workers", "1", check=True).stdout)
+    for part in ("screen", "ascent", "rsm", "calibrated", "verification"):
+        assert resumed[part] == expected[part], part
+    assert {k: p.stat().st_mtime_ns for k, p in ((d, store / d / "result.json") for d in done)} == done

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from demcal.numbers import NotANumber, format_number
-from demcal.runs.runner import render_files
+from demcal.runs.runner import render_files, spec_key
 from demcal.study import load
 
 from conftest import REPOSE_STUDY, demcal, write_study
@@ -76,8 +76,8 @@ def test_study_template_override(repose_study, tmp_path):
     study = load(repose_study)
     deck = render_files(study.spec("repose"), repose_study)["in.liggghts"]
     assert "# --- fixtures (my lab)" in deck
-    # a template change is a new run: the templates' digest is part of the run specification
-    assert load(plain).spec("repose").template_digest != study.spec("repose").template_digest
+    # a template change is a new run: the key is the rendered files'
+    assert spec_key(load(plain).spec("repose"), plain) != spec_key(study.spec("repose"), repose_study)
 
 
 def test_render_command_writes_readable_deck(repose_study, tmp_path):

@@ -10,7 +10,7 @@ from demcal.calibrate.anova import analyze
 from demcal.report import tables
 from demcal.report.page import Section, page_html, table_html
 
-REFERENCE = Path(__file__).parent / "golden"  # copies of ../shared/reference/ (the CI checkout has only the repo)
+REFERENCE = Path(__file__).parent / "golden"  # the two published tables, as the example studies hold them
 
 
 def test_anova_table_in_design_expert_layout_on_the_shell_screening():

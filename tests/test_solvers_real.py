@@ -96,10 +96,8 @@ def test_cache_second_run_starts_no_solver(repose_study, tmp_path):
 
 def test_corrupt_run_directory_is_reported_not_used(bending_study):
     first = run(bending_study, "bending")
-    spec_file = first.run_dir / "spec.json"
-    data = json.loads(spec_file.read_text())
-    data["spec"]["parameters"]["friction_pp"] = 0.9  # tampered: no longer hashes to the folder name
-    spec_file.write_text(json.dumps(data))
+    script = first.run_dir / "run.py"
+    script.write_text(script.read_text() + "# edited by hand\n")  # the input no longer hashes to the folder name
     again = run(bending_study, "bending")
     assert again.ok and not again.cached
     assert any("corrupt" in w for w in again.warnings)
@@ -562,7 +560,8 @@ def test_batch_runs_a_table_and_reruns_from_cache(tmp_path):
     table = tmp_path / "points.csv"
     table.write_text("restitution_pw,friction_pw\n0.3,0.5\n0.9,0.4\n")
     first = demcal("batch", str(folder), "--table", str(table), "--replicates", "2", check=True)
-    assert "4 runs (0 cached, 0 failed)" in first.stdout
+    # the drop deck has nothing random: a point's second seed renders the same files, so it is the same run
+    assert "4 runs (2 cached, 0 failed)" in first.stdout
     rows = list(csv.DictReader(open(folder / "batch" / "points-results.csv")))
     assert [r["row"] for r in rows] == ["1", "1", "2", "2"] and all(r["ok"] == "True" for r in rows)
     assert float(rows[2]["param.restitution_pw"]) == 0.9 and float(rows[2]["param.friction_pw"]) == 0.4

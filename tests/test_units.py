@@ -9,7 +9,7 @@ import pytest
 
 from demcal.geometries.common import liggghts_seeds, rayleigh_time_s
 from demcal.responses import curves, heap
-from demcal.runs.spec import RunSpec
+from demcal.runs.spec import RunSpec, run_key
 from demcal.runs.store import CorruptRun, RunResult, Store
 from demcal.study import load
 
@@ -55,31 +55,36 @@ def test_rayleigh_time_matches_solvers_md():
     assert 2e-5 / rayleigh_time_s(0.0015, 2500, 5e6, 0.3) == pytest.approx(0.11, abs=0.01)
 
 
-def test_run_key_is_stable_and_sensitive(repose_study):
-    study = load(repose_study)
-    spec = study.spec("repose")
-    assert spec.key("3.8.0") == RunSpec.from_json(json.loads(json.dumps(spec.to_json()))).key("3.8.0")
-    assert spec.key("3.8.0") != spec.key("3.8.1")
-    assert spec.key("v") != study.spec("repose", {"friction_pp": 0.55 + 1e-12}).key("v")
-    assert spec.key("v") != study.spec("repose", seed=2).key("v")
+def test_spec_round_trips_and_is_frozen(repose_study):
+    spec = load(repose_study).spec("repose")
+    assert RunSpec.from_json(json.loads(json.dumps(spec.to_json()))) == spec
     with pytest.raises(Exception):
         spec.seed = 3  # frozen
+
+
+def test_run_key_is_the_files_and_the_solver_version():
+    files = {"in.liggghts": "# deck\n", "cylinder.stl": "solid\n"}
+    assert run_key(files, "liggghts 3.8.0") == run_key(dict(reversed(files.items())), "liggghts 3.8.0")
+    assert run_key(files, "liggghts 3.8.0") != run_key(files, "liggghts 3.8.1")
+    assert run_key(files, "v") != run_key({**files, "in.liggghts": "# deck \n"}, "v")  # one byte
+    assert run_key(files, "v") != run_key({"in.liggghts2": "# deck\n", "cylinder.stl": "solid\n"}, "v")
+    assert run_key(files, "v") == run_key({k: v.encode() for k, v in files.items()}, "v")
 
 
 def test_store_roundtrip_and_corruption(tmp_path, repose_study):
     spec = load(repose_study).spec("repose")
     store = Store(tmp_path / "runs")
-    key = spec.key("v1")
-    store.prepare(key, spec, "v1", {"in.liggghts": "# deck\n"})
+    files = {"in.liggghts": "# deck\n"}
+    key = run_key(files, "v1")
+    store.prepare(key, spec, "v1", files)
     assert store.load(key) is None  # no result.json yet: incomplete, not a hit
     store.save(RunResult(key=key, spec=spec, solver_version="v1", responses={"angle_of_repose_deg": 21.5}))
     loaded = store.load(key)
     assert loaded.ok and loaded.responses == {"angle_of_repose_deg": 21.5}
     assert not list((tmp_path / "runs" / key).glob(".*.tmp"))  # atomic writes leave no temp files
-    other = tmp_path / "runs" / ("0" * len(key))
-    (tmp_path / "runs" / key).rename(other)
-    with pytest.raises(CorruptRun):
-        store.load(other.name)
+    (tmp_path / "runs" / key / "in.liggghts").write_text("# deck, edited by hand\n")
+    with pytest.raises(CorruptRun, match="hash to"):
+        store.load(key)
 
 
 def test_edem_bond_mapping_round_trip():

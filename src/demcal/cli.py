@@ -5,12 +5,16 @@ Exit codes: 0 success, 1 a run failed (its reason is printed), 2 invalid input (
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import DemcalError, Problem, StudyInvalid
+from .fileio import UnsafeOutput, atomic_write, output_folder
+from .errors import DemcalError, Problem, StudyInvalid, printable
 from .numbers import NotANumber, parse_number
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
@@ -32,12 +36,47 @@ def _overrides(pairs: list[str]) -> dict[str, float]:
     return out
 
 
+def _regular_file(text: str, option: str) -> Path:
+    """A data file named on the command line: it must exist and be a regular file (reading a pipe or a
+    device would block, a folder cannot be read)."""
+    path = Path(text)
+    if not path.exists():
+        raise DemcalError(f"{option} {printable(path)}: not found")
+    if not path.is_file():
+        raise DemcalError(f"{option} {printable(path)}: not a regular file (a folder, a pipe or a device)")
+    return path
+
+
+def _positive_seconds(value: float | None) -> float | None:
+    """--timeout: a finite number of seconds above zero (or absent: the test's own)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise DemcalError(f"--timeout {value!r}: must be a finite number of seconds above 0 "
+                          "(leave it out for the test's timeout_s)")
+    return value
+
+
 def _units(geometry) -> dict[str, str]:
     return {o.name: o.unit for o in geometry.observables}
 
 
+def _say_overrides(study_arg: str) -> None:
+    """A study's own templates go into the solver's input: say so before anything is read, run or trusted."""
+    from .solvers import SOLVERS
+    from .templating import overrides
+    path = Path(study_arg)
+    folder = path.parent if path.suffix == ".toml" else path
+    for solver in SOLVERS:
+        names = overrides(solver, folder)
+        if not names:
+            continue
+        listed = ", ".join(printable(f"templates/{solver}/{n}") for n in names)
+        print(f"note: this study replaces or adds {solver} templates: {listed}; {SOLVERS[solver].override_risk}: "
+              "read them before running a study from someone else", file=sys.stderr)
+
+
 def cmd_validate(args) -> int:
     from .study import load
+    _say_overrides(args.study)
     study = load(args.study)
     print(f"{study.file}: valid")
     print(f"  model: {study.model.contact_law} + [{', '.join(study.model.effects) or 'no effects'}]")
@@ -53,14 +92,13 @@ def cmd_validate(args) -> int:
 def cmd_render(args) -> int:
     from .runs.runner import render_files
     from .study import load
+    _say_overrides(args.study)
     study = load(args.study)
     spec = study.spec(study.test(args.test).name, _overrides(args.set), args.seed)
-    out = Path(args.out) if args.out else study.folder / "rendered" / args.test
     files = render_files(spec, study.folder)
-    out.mkdir(parents=True, exist_ok=True)
-    for name, text in files.items():
-        (out / name).write_text(text)
-    (out / "spec.json").write_text(json.dumps(spec.to_json(), indent=2))
+    out = output_folder(Path(args.out)) if args.out else output_folder(study.folder, "rendered", args.test)
+    for name, text in {**files, "spec.json": json.dumps(spec.to_json(), indent=2)}.items():
+        atomic_write(out / name, text)
     for name in files:
         print(out / name)
     return EXIT_OK
@@ -72,10 +110,11 @@ def cmd_run(args) -> int:
     from .runs.executors import Job, run_job
     from .runs.store import responses_to_json
     from .study import load
+    _say_overrides(args.study)
     study = load(args.study)
     test = study.test(args.test)
     spec = study.spec(test.name, _overrides(args.set), args.seed)
-    timeout = args.timeout or test.timeout_s
+    timeout = _positive_seconds(args.timeout) or test.timeout_s
     if sys.stderr.isatty() and not args.json:
         from rich.console import Console
         with Console(stderr=True).status(f"running {test.geometry} on {test.solver}…"):
@@ -371,14 +410,13 @@ def cmd_ladder(args) -> int:
 def cmd_batch(args) -> int:
     """Every row of a parameter table x tests x replicate seeds; a tidy results table."""
     import csv
-    import math
     from .errors import did_you_mean
     from .runs.batch import run_many
     from .study import load
     study = load(args.study)
     tests = [study.test(name).name for name in (args.test or list(study.tests))]
     defs = study.model.parameter_defs
-    table = Path(args.table)
+    table = _regular_file(args.table, "--table")
     try:
         with open(table, newline="") as handle:
             rows = list(csv.DictReader(line for line in handle if not line.startswith("#")))
@@ -411,8 +449,7 @@ def cmd_batch(args) -> int:
                 where.append((index, test, seed))
     results = run_many(specs, study.store, study.folder, [study.tests[t].timeout_s for _, t, _ in where],
                        args.workers, label="batch", quiet=args.quiet)
-    out = Path(args.out) if args.out else study.folder / "batch" / f"{table.stem}-results.csv"
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out) if args.out else output_folder(study.folder, "batch") / f"{table.stem}-results.csv"
     records = []
     for (index, test, seed), spec, result in zip(where, specs, results):
         record = {"row": index, "test": test, "seed": seed, "key": result.key, "ok": result.ok,
@@ -423,15 +460,18 @@ def cmd_batch(args) -> int:
         record.update({k: v for k, v in result.scalars().items() if isinstance(v, (int, float)) and math.isfinite(v)})
         records.append(record)
     fields = list(dict.fromkeys(k for r in records for k in r))
-    with open(out, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(records)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(records)
+    atomic_write(out, text.getvalue())
     written = [out]
     try:  # Parquet too, when pyarrow is installed
         import pyarrow  # noqa: F401
         import pandas as pd
-        pd.DataFrame(records).to_parquet(out.with_suffix(".parquet"), index=False)
+        parquet = io.BytesIO()
+        pd.DataFrame(records).to_parquet(parquet, index=False)
+        atomic_write(out.with_suffix(".parquet"), parquet.getvalue())
         written.append(out.with_suffix(".parquet"))
     except ImportError:
         pass
@@ -470,7 +510,7 @@ def cmd_doe_design(args) -> int:
     table = design.table()
     text = table.to_csv(index=False)
     if args.out:
-        Path(args.out).write_text(text)
+        atomic_write(Path(args.out), text)
         print(f"wrote {args.out}: {len(table)} runs; {'; '.join(design.notes)}"
               + ("; log-scaled: " + ", ".join(f.name for f in factors if f.log) if any(f.log for f in factors) else ""))
     else:
@@ -482,7 +522,7 @@ def cmd_doe_analyze(args) -> int:
     import pandas as pd
     from .calibrate.anova import ModelError, analyze, reduce
     try:
-        data = pd.read_csv(args.table, comment="#")
+        data = pd.read_csv(_regular_file(args.table, "TABLE"), comment="#")
     except (OSError, ValueError) as exc:
         raise DemcalError(f"{args.table}: cannot read the table ({exc})") from None
     if args.response not in data:
@@ -578,6 +618,8 @@ RUNNING_COMMANDS = ("batch", "calibrate", "compare", "diagnose", "ladder", "unce
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="demcal", description="demcal: calibrate DEM models against laboratory tests, driving LIGGGHTS and YADE headless")
     parser.add_argument("--version", action="version", version=f"demcal {__version__}")
+    parser.add_argument("--allow-large", action="store_true",
+                        help="run specimens estimated to need more than half of this machine's memory")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def study_command(name: str, help_: str, func):
@@ -703,6 +745,9 @@ def main(argv: list[str] | None = None) -> int:
     from .runs.batch import TooManyFailures
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    if args.allow_large:  # through the environment, so that worker processes see it too
+        from .study import ALLOW_LARGE
+        os.environ[ALLOW_LARGE] = "1"
     try:
         if getattr(args, "executor", None):
             executors.choose("dask" if args.scheduler else args.executor, args.scheduler)
@@ -717,11 +762,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(exc.problems)} problem(s); nothing was run.", file=sys.stderr)
         return EXIT_INVALID
     except DemcalError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {printable(exc)}", file=sys.stderr)
         return EXIT_INVALID
     except BrokenPipeError:  # output piped into `head` and the like: not an error
         sys.stderr.close()
         return EXIT_OK
+    except UnsafeOutput as exc:  # a link planted in the study, a file where a folder belongs: the input
+        print(f"error: {printable(exc)}; nothing was written there", file=sys.stderr)
+        return EXIT_INVALID
+    except OSError as exc:  # a full disk, a folder without write permission: one line, not a traceback
+        where = f" ({printable(exc.filename)})" if getattr(exc, "filename", None) else ""
+        print(f"error: {printable(exc.strerror or exc)}{where}; completed runs are kept", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except Exception as exc:  # a defect of demcal: one line, the traceback only when asked for
+        if os.environ.get("DEMCAL_DEBUG"):
+            raise
+        print(f"error: internal error ({exc.__class__.__name__}: {printable(exc)}); completed runs are "
+              "kept; DEMCAL_DEBUG=1 shows the traceback", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except KeyboardInterrupt:
         from .runs.runner import kill_all_running
         stopped = kill_all_running()

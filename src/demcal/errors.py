@@ -6,6 +6,12 @@ from dataclasses import dataclass
 from typing import Iterable
 
 
+def printable(text: object) -> str:
+    """Text with every control character escaped (a newline as \\n, ESC as \\x1b): an echoed key or
+    value can neither split the one-line `FILE: FIELD: message` format nor drive the terminal."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))
+
+
 @dataclass(frozen=True)
 class Problem:
     """One thing wrong with a study: where (file, field), what, and what is allowed."""
@@ -16,9 +22,9 @@ class Problem:
     allowed: str = ""
 
     def __str__(self) -> str:
-        text = f"{self.file}: {self.field}: {self.message}"
+        text = f"{printable(self.file)}: {printable(self.field)}: {printable(self.message)}"
         if self.allowed:
-            text += f" (allowed: {self.allowed})"
+            text += f" (allowed: {printable(self.allowed)})"
         return text
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .fileio import atomic_write, output_folder
 from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES
 from .model import CONTACT_LAWS, Model
@@ -81,7 +82,6 @@ def write_study(folder: Path, geometry_name: str, solver: str) -> Path:
     path = folder / STUDY_FILE
     if path.exists():
         raise StudyInvalid([Problem(str(path), "(file)", "already exists; not overwritten")])
-    folder.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
+    atomic_write(output_folder(folder) / STUDY_FILE, text)
     load(folder)  # the scaffold must itself be valid
     return path

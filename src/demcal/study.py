@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -160,12 +161,6 @@ class Study:
     notes: list[str] = field(default_factory=list)
     output_dir: Path | None = None  # where calibration/ and diagnosis/ live (an archived version: versions/vN)
     source: Path | None = None  # the study file when it is not STUDY/study.toml (a second file sharing the store)
-    _digests: dict = field(default_factory=dict, repr=False)  # per solver: templates are read once per load
-
-    def template_digest(self, solver: str) -> str:
-        if solver not in self._digests:
-            self._digests[solver] = templating.template_digest(solver, self.folder)
-        return self._digests[solver]
 
     @property
     def file(self) -> Path:
@@ -218,7 +213,6 @@ class Study:
         test = self.test(test_name)
         return RunSpec.make(
             solver=test.solver, geometry=test.geometry,
-            template_digest=self.template_digest(test.solver),
             contact_law=self.model.contact_law, effects=self.model.effects, material=self.material,
             wall=self.wall, parameters=self.parameter_values(overrides), conditions=test.conditions, seed=seed)
 
@@ -329,12 +323,12 @@ def _sieve(ck: _Checker, data: Any, where: str) -> dict | None:
         return None
     ck.keys(table, where, ("sizes_mm", "passing_percent", "scale"), required=("sizes_mm", "passing_percent"))
     sizes, passing = table.get("sizes_mm"), table.get("passing_percent")
+    scale = ck.number(table.get("scale", 1.0), f"{where}.scale", Bound(0.0, lower_open=True))  # checked first:
     if not isinstance(sizes, list) or not isinstance(passing, list) or len(sizes) != len(passing) or len(sizes) < 2:
-        ck.add(where, "sizes_mm and passing_percent must be lists of the same length (2 or more)")
+        ck.add(where, "sizes_mm and passing_percent must be lists of the same length (2 or more)")  # every problem
         return None
     sizes = [ck.number(v, f"{where}.sizes_mm[{i}]", Bound(0.0, lower_open=True), "mm") for i, v in enumerate(sizes)]
     passing = [ck.number(v, f"{where}.passing_percent[{i}]", Bound(0.0, 100.0), "%") for i, v in enumerate(passing)]
-    scale = ck.number(table.get("scale", 1.0), f"{where}.scale", Bound(0.0, lower_open=True))
     if None in sizes or None in passing or scale is None:
         return None
     pairs = sorted(zip(sizes, passing))
@@ -411,6 +405,10 @@ def _measurements(ck: _Checker, data: Any, where: str, geometry) -> dict:
                 continue
             path = ck.inside(rel, f"{at}.file")
             if path is None:
+                continue
+            if path.exists() and not path.is_file():
+                ck.add(f"{at}.file", f"data file '{rel}' is not a regular file (a folder, a pipe or a device)",
+                       "a CSV file inside the study folder")
                 continue
             if not path.is_file():
                 ck.add(f"{at}.file", f"data file '{rel}' not found", "a CSV file inside the study folder")
@@ -511,9 +509,9 @@ def _model(ck: _Checker, data: Any) -> Model | None:
     ck.keys(table, "model", ("contact_law", "effects"), required=("contact_law",))
     law = ck.choice(table.get("contact_law", ""), "model.contact_law", CONTACT_LAWS) if "contact_law" in table else None
     effects = table.get("effects", [])
-    if not isinstance(effects, list):
-        ck.add("model.effects", "must be a list of effect names", ", ".join(EFFECTS))
-        return None
+    if not isinstance(effects, list):  # the contact law still stands: its parameters are checked too
+        ck.add("model.effects", "must be a list of effect names, e.g. [\"rolling_resistance\"]", ", ".join(EFFECTS))
+        effects = []
     names = []
     for i, effect in enumerate(effects):
         name = ck.choice(effect, f"model.effects[{i}]", EFFECTS)
@@ -549,19 +547,23 @@ def _parameters(ck: _Checker, data: Any, model: Model | None) -> dict[str, Param
             if not isinstance(log, bool):
                 ck.add(f"{at}.log", f"must be true or false, got {log!r}")
                 continue
-            if low is None or high is None or "low" not in value or "high" not in value:
-                continue
-            if low >= high:
+            usable = low is not None and high is not None and "low" in value and "high" in value
+            if usable and low >= high:
                 ck.add(at, f"low ({low:g}) must be below high ({high:g})")
-                continue
-            if log and low <= 0:
+                usable = False
+            if usable and log and low <= 0:
                 ck.add(f"{at}.log", "a log-scaled range needs low > 0")
-                continue
+                usable = False
             start = None
-            if "start" in value:
-                start = ck.number(value["start"], f"{at}.start", Bound(low, high), p.unit)
-                if start is None:
-                    continue
+            if "start" in value:  # checked against what is good of the range (and the physical bounds)
+                lo_ok, hi_ok = (v is not None and k in value for v, k in ((low, "low"), (high, "high")))
+                if lo_ok and hi_ok and low >= high:
+                    lo_ok = hi_ok = False
+                start_bound = Bound(low if lo_ok else bound.lower, high if hi_ok else bound.upper,
+                                    bound.lower_open and not lo_ok, bound.upper_open and not hi_ok)
+                start = ck.number(value["start"], f"{at}.start", start_bound, p.unit)
+            if not usable or ("start" in value and start is None):
+                continue
             out[name] = ParameterSetting(name, low=low, high=high, log=log, start=start)
         else:
             fixed = ck.number(value, at, bound, p.unit)
@@ -584,10 +586,16 @@ def load(path: str | Path, folder: Path | None = None, output_dir: Path | None =
     if file.name != STUDY_FILE and output_dir is None:
         source, output_dir = file, folder / file.stem
     ck = _Checker(file, folder)
+    if file.exists() and not file.is_file():
+        raise StudyInvalid([Problem(str(file), "(file)", "not a regular file (a folder, a pipe or a device)",
+                                    "a folder holding study.toml, or the study.toml file")])
     try:
         data = tomllib.loads(file.read_text())
     except FileNotFoundError:
         raise StudyInvalid([Problem(str(file), "(file)", "no study file here", "a folder holding study.toml")])
+    except RecursionError:
+        raise StudyInvalid([Problem(str(file), "(syntax)", "tables or arrays nested too deeply to read",
+                                    "a study file nested a few levels, as the examples")])
     except (OSError, UnicodeDecodeError) as exc:
         raise StudyInvalid([Problem(str(file), "(file)", f"cannot read: {exc}")])
     except tomllib.TOMLDecodeError as exc:
@@ -610,6 +618,9 @@ def load(path: str | Path, folder: Path | None = None, output_dir: Path | None =
         raise StudyInvalid(ck.problems)
     study = Study(folder, name, description, material, wall, model, parameters, tests, calibration,
                   output_dir=output_dir, source=source)
+    _resource_guard(study, ck)
+    if ck.problems:  # before the dry render: a huge specimen would take minutes to build even in memory
+        raise StudyInvalid(ck.problems)
     _dry_render(study, ck)
     if ck.problems:
         raise StudyInvalid(ck.problems)
@@ -626,6 +637,36 @@ def _template_overrides(ck: _Checker, folder: Path) -> None:
         if root not in path.resolve().parents:
             ck.add(f"templates/{path.relative_to(templates)}", "points outside the study folder",
                    "template files inside the study folder")
+
+
+ALLOW_LARGE = "DEMCAL_ALLOW_LARGE"  # set by `demcal --allow-large`: a big run is the user's explicit choice
+MEMORY_SHARE = 0.5  # a run may take at most this share of the machine's memory without --allow-large
+
+
+def machine_memory_B() -> float:
+    return float(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+
+
+def _resource_guard(study: Study, ck: _Checker) -> None:
+    """Estimate each test's particles and memory from its conditions (at the largest radius spread nothing
+    changes much: the mean radius decides) and refuse what this machine cannot hold."""
+    if os.environ.get(ALLOW_LARGE):
+        return
+    from .geometries import GEOMETRIES
+    from .solvers import SOLVERS
+    limit = MEMORY_SHARE * machine_memory_B()
+    for name, test in study.tests.items():
+        spec = study.spec(name)
+        particles = GEOMETRIES[test.geometry].particle_estimate(spec)
+        if particles is None:
+            continue
+        memory = particles * SOLVERS[test.solver].memory_per_particle_B
+        if memory > limit:
+            ck.add(f"tests ({name}).conditions",
+                   f"about {particles:.3g} particles, about {memory / 1e9:.3g} GB of memory: more than "
+                   f"{MEMORY_SHARE:.0%} of this machine's {machine_memory_B() / 1e9:.3g} GB",
+                   "a smaller or coarser specimen (fewer particles, a larger particle_radius_m); or "
+                   "`demcal --allow-large ...` to run it anyway")
 
 
 def _dry_render(study: Study, ck: _Checker) -> None:
@@ -681,12 +722,20 @@ def _calibration(ck: _Checker, data: Any, parameters: dict, tests: dict) -> Cali
         text = ck.string(item, at)
         if text is None:
             continue
-        test, _, observable = text.partition(".")
+        test, dot, observable = text.partition(".")
+        if not dot:
+            ck.add(at, f"'{text}' names no observable: a target is \"test.observable\"",
+                   ", ".join(f"{t}.{m}" for t in tests for m in tests[t].measurements) or "test.observable")
+            continue
         if test not in tests:
             ck.add(at, f"no test named '{test}'" + did_you_mean(test, tests), ", ".join(tests))
             continue
         scalars = [m for m, v in tests[test].measurements.items()
                    if isinstance(v, ScalarMeasurement) or method == "optuna"]  # optuna also fits whole curves
+        if observable in tests[test].measurements and observable not in scalars:
+            ck.add(at, f"'{text}' is a measured curve; method '{method}' fits scalars only",
+                   "method = \"optuna\" fits whole curves; or target a scalar of the test")
+            continue
         if observable not in scalars:
             ck.add(at, f"test '{test}' has no scalar measurement '{observable}'" + did_you_mean(observable, scalars),
                    ", ".join(f"{test}.{m}" for m in scalars) or "add a measurement to the test first")

@@ -6,11 +6,11 @@ check (finalize), so forgetting the filter cannot let a NaN or a string through.
 """
 from __future__ import annotations
 
-import hashlib
 import numbers
 from pathlib import Path
 
 import jinja2
+from jinja2.sandbox import SandboxedEnvironment
 
 from .numbers import format_number
 
@@ -40,7 +40,10 @@ def search_path(solver: str, study_dir: Path | None) -> list[Path]:
 
 
 def environment(solver: str, study_dir: Path | None) -> jinja2.Environment:
-    env = jinja2.Environment(
+    # sandboxed: a study's own template is data and must not reach Python (no `__globals__`, no
+    # attribute of a function or module); a LIGGGHTS deck can still hold `shell`, and a YADE script
+    # is Python the solver runs: `validate`, `render` and `run` name the overrides for that reason
+    env = SandboxedEnvironment(
         loader=jinja2.FileSystemLoader([str(p) for p in search_path(solver, study_dir)]),
         undefined=jinja2.StrictUndefined, autoescape=False, keep_trailing_newline=True,
         trim_blocks=True, lstrip_blocks=True, finalize=_finalize,
@@ -49,13 +52,9 @@ def environment(solver: str, study_dir: Path | None) -> jinja2.Environment:
     return env
 
 
-def template_digest(solver: str, study_dir: Path | None) -> str:
-    """Digest of every template the solver may use (overrides shadow defaults by name)."""
-    seen: dict[str, bytes] = {}
-    for root in search_path(solver, study_dir):
-        for path in sorted(root.rglob("*.j2")):
-            seen.setdefault(str(path.relative_to(root)), path.read_bytes())
-    digest = hashlib.sha256()
-    for name in sorted(seen):
-        digest.update(name.encode() + b"\0" + seen[name] + b"\0")
-    return digest.hexdigest()[:16]
+def overrides(solver: str, study_dir: Path | None) -> list[str]:
+    """The study's own templates for a solver (each replaces demcal's of the same name, or adds one)."""
+    if study_dir is None or not (study_dir / "templates" / solver).is_dir():
+        return []
+    root = study_dir / "templates" / solver
+    return sorted(str(path.relative_to(root)) for path in root.rglob("*.j2"))

@@ -26,7 +26,7 @@ import tomlkit
 from .errors import Problem, StudyInvalid, did_you_mean
 from .model import EFFECTS
 from .params import PARAMETERS
-from .runs.store import atomic_write_text
+from .fileio import atomic_write, output_folder
 from .study import STUDY_FILE, Study, load
 
 VERSIONS = "versions"
@@ -155,19 +155,19 @@ def add_effect(folder: Path, effect: str, ranges: list[str] | None = None) -> di
             doc["calibration"]["factors"].append(name)
     text = tomlkit.dumps(doc)
     trial = folder / ".study.new.toml"
-    trial.write_text(text)
+    atomic_write(trial, text)
     try:
         load(trial, folder=folder)  # the new version must be valid before anything moves
     finally:
         trial.unlink()
     version = current_version(folder)
-    target = folder / VERSIONS / f"v{version}"
-    target.mkdir(parents=True, exist_ok=False)
+    target = output_folder(folder, VERSIONS) / f"v{version}"
+    target.mkdir()  # never into an existing version (nor through a link planted in its place)
     shutil.copy2(study.file, target / STUDY_FILE)
     for name in OUTPUT_DIRS:
         if (folder / name).is_dir():
             shutil.move(str(folder / name), str(target / name))
-    atomic_write_text(study.file, text)
+    atomic_write(study.file, text)
     return {"archived": str(target.relative_to(folder)), "version": version + 1, "effect": effect,
             "parameters": added, "starts": starts}
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..fileio import output_folder
 from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements
 from ..diagnosis.sensitivity import calibrated_unknown, linear_fit, measure
 from .method import CalibrationMethod
@@ -102,7 +103,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         chosen_values = best[0]
         unknowns = self._unknowns(chosen_values)
         ahead = linear_fit(best[1], best[2], unknowns)  # how far from converged: one step, bounds only
-        self.out.mkdir(parents=True, exist_ok=True)
+        output_folder(self.study.outputs, "calibration")
         write_table(self.out, "least_squares_history", pd.DataFrame(history),
                     f"Least-squares iterations (seeds {seeds}); stopped: {stop}")
         calibrated = {n: chosen_values[n] for n in self.config.factors}

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..fileio import output_folder
 from ..diagnosis.elements import Evaluator, comparison_seeds
 from ..errors import Problem, StudyInvalid
 from ..study import CurveMeasurement, ScalarMeasurement
@@ -135,7 +136,7 @@ class OptunaCalibration(CalibrationMethod):
         from optuna.distributions import FloatDistribution
         from optuna.trial import TrialState
         optuna.logging.set_verbosity(optuna.logging.WARNING)
-        self.out.mkdir(parents=True, exist_ok=True)
+        output_folder(self.study.outputs, "calibration")
         url = storage_url(self.study)
         name = optuna_study_name(self.study)
         storage = open_storage(url)

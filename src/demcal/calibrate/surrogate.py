@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..fileio import output_folder
 from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements, values_by_element
 from ..errors import Problem, StudyInvalid
 from . import designs
@@ -183,7 +184,7 @@ class SurrogateCalibration(CalibrationMethod):
             X, Y = np.vstack([X, x_star]), np.vstack([Y, check])  # learn from the miss, search again
         else:
             stop = f"iterations ({self.cfg['iterations']}) done; the best verified point is kept"
-        self.out.mkdir(parents=True, exist_ok=True)
+        output_folder(self.study.outputs, "calibration")
         write_table(self.out, "surrogate_rounds", pd.DataFrame(rounds),
                     f"Surrogate rounds ({self.cfg['design']} design); stopped: {stop}")
         x_star, check, _, fit = best

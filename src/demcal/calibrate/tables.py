@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..runs.store import atomic_write_text
+from ..fileio import atomic_write
 
 
 def markdown(frame: pd.DataFrame, digits: int = 6) -> str:
@@ -22,9 +22,9 @@ def markdown(frame: pd.DataFrame, digits: int = 6) -> str:
 
 
 def write_table(folder: Path, name: str, frame: pd.DataFrame, title: str = "") -> None:
-    atomic_write_text(folder / f"{name}.csv", frame.to_csv(index=False))
-    atomic_write_text(folder / f"{name}.md", (f"# {title}\n\n" if title else "") + markdown(frame))
+    atomic_write(folder / f"{name}.csv", frame.to_csv(index=False))
+    atomic_write(folder / f"{name}.md", (f"# {title}\n\n" if title else "") + markdown(frame))
 
 
 def write_json(folder: Path, name: str, data) -> None:
-    atomic_write_text(folder / f"{name}.json", json.dumps(data, indent=2, default=float))
+    atomic_write(folder / f"{name}.json", json.dumps(data, indent=2, default=float))

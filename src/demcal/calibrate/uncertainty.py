@@ -18,7 +18,7 @@ import numpy as np
 from ..diagnosis.elements import Evaluator, calibrated_point, comparison_seeds, elements
 from ..diagnosis.sensitivity import Sensitivity, calibrated_unknown, measure
 from ..errors import Problem, StudyInvalid
-from ..runs.store import atomic_write_text
+from ..fileio import atomic_write, output_folder
 from ..study import Study
 from .tables import write_json
 
@@ -64,12 +64,11 @@ def parameter_uncertainty(study: Study, replicates: int = 3, workers: int | None
     evaluator = Evaluator(workers, quiet)
     sens = measure(evaluator, study, point, unknowns, items, comparison_seeds(max(2, replicates)), "uncertainty")
     result = {"study": study.name, "parameters_from": source, **analyse(sens, point), "runs": vars(evaluator.count)}
-    out = study.outputs / "calibration"
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(study.outputs, "calibration")
     write_json(out, "uncertainty", result)
     lines = [f"# Parameter uncertainty: {study.name}", "", f"At {source}.", "",
              "| parameter | value | std | identified |", "|---|---|---|---|"]
     lines += [f"| {n} | {p['value']:.5g} | {p['std']:.3g} | {'yes' if p['identified'] else 'no: ' + p['why']} |"
               for n, p in result["parameters"].items()]
-    atomic_write_text(out / "uncertainty.md", "\n".join(lines) + "\n")
+    atomic_write(out / "uncertainty.md", "\n".join(lines) + "\n")
     return result

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..fileio import atomic_write, output_folder
 from ..diagnosis.elements import comparison_seeds
 from ..runs.batch import check_failure_limit, run_many
 from ..study import Study
@@ -125,7 +126,7 @@ class Calibration:
         points = [self._point(self.factors, row) for _, row in design.coded.iterrows()]
         responses = self.evaluate("screen", points, list(range(1, self.config.replicates + 1)))
         table = pd.concat([design.table().reset_index(drop=True), responses.drop(columns="point")], axis=1)
-        self.out.mkdir(parents=True, exist_ok=True)
+        output_folder(self.study.outputs, "calibration")
         write_table(self.out, "screen_design", table, f"Screening: {design.kind} ({'; '.join(design.notes)})")
         coded = design.coded.reset_index(drop=True)[names]
         analyses, significant = {}, []
@@ -134,7 +135,7 @@ class Calibration:
             result = analyze(data, name, names, "linear", actual=self._actual_for_fit(data, self.factors))
             analyses[name] = result
             write_json(self.out, f"screen_anova_{name}", result.to_json())
-            (self.out / f"screen_anova_{name}.md").write_text(result.markdown())
+            atomic_write(self.out / f"screen_anova_{name}.md", result.markdown())
             significant += [t for t in result.significant(cfg["alpha"]) if t in names and t not in significant]
         if not significant:
             top = [analyses[n].ranking[0] for n in self._names()]
@@ -237,7 +238,7 @@ class Calibration:
             fits[name] = reduced
             write_json(self.out, f"rsm_anova_{name}", {"full": full.to_json(), "reduced": reduced.to_json()})
             steps = "\n".join(f"- removed {s['removed']} (p = {s['p']:.4f})" for s in reduced.steps) or "- none"
-            (self.out / f"rsm_anova_{name}.md").write_text(
+            atomic_write(self.out / f"rsm_anova_{name}.md", 
                 "## Full model\n\n" + full.markdown() + "\n## Backward elimination\n\n" + steps +
                 "\n\n## Reduced model\n\n" + reduced.markdown())
         predictors = [(lambda x, a=fits[n]: a.predict_point(dict(zip(names, x)))) for n in self._names()]

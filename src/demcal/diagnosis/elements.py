@@ -167,8 +167,7 @@ def calibrated_point(study: Study) -> tuple[dict[str, float], str]:
 def write_result(study: Study, name: str, data: dict, markdown_text: str) -> None:
     """STUDY/diagnosis/<name>.json and .md (of this version: an archived one writes into its folder)."""
     from ..calibrate.tables import write_json
-    from ..runs.store import atomic_write_text
-    out = study.outputs / "diagnosis"
-    out.mkdir(parents=True, exist_ok=True)
+    from ..fileio import atomic_write, output_folder
+    out = output_folder(study.outputs, "diagnosis")
     write_json(out, name, data)
-    atomic_write_text(out / f"{name}.md", markdown_text)
+    atomic_write(out / f"{name}.md", markdown_text)

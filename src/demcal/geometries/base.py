@@ -65,6 +65,9 @@ class FinalState:
     caption: str
 
 
+DENSE_PACKING = 0.64  # solid fraction of a random dense packing of spheres
+
+
 class Geometry(ABC):
     """One standard test. Subclasses are registered with @register and hold no state."""
 
@@ -104,6 +107,20 @@ class Geometry(ABC):
     @abstractmethod
     def context(self, spec) -> dict[str, Any]:
         """Derived quantities the template needs (time step, domain size, record interval...)."""
+
+    def specimen_volume_m3(self, spec) -> float | None:
+        """The packed specimen's volume, for geometries whose particle count follows from their size."""
+        return None
+
+    def particle_estimate(self, spec) -> float | None:
+        """About how many particles a run holds (the resource guard's input; None: a handful)."""
+        if "particle_count" in spec.conds:
+            return float(spec.conds["particle_count"])
+        volume = self.specimen_volume_m3(spec)
+        if volume is None:
+            return None
+        r = spec.mat["particle_radius_m"]
+        return DENSE_PACKING * volume / (4.0 / 3.0 * math.pi * r**3)
 
     def extra_files(self, spec, ctx: Mapping[str, Any]) -> dict[str, str]:
         """Files besides the deck (meshes). Default: none."""

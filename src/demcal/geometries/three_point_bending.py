@@ -75,6 +75,10 @@ class ThreePointBending(Geometry):
                 # line supports and a line punch: the particles within one radius of each line
                 "support_half_width_m": 1.01 * r, "punch_half_width_m": 1.01 * r}
 
+    def specimen_volume_m3(self, spec) -> float:
+        c = spec.conds
+        return c["beam_length_mm"] * c["beam_width_mm"] * c["beam_height_mm"] * 1e-9
+
     def responses(self, raw, spec) -> dict:
         d = np.asarray(raw.get("displacement_m", [])) * 1e3
         force = np.asarray(raw.get("punch_force_N", []))

@@ -65,6 +65,9 @@ class Triaxial(Geometry):
     tiny_conditions = {"width_mm": 8.0, "height_mm": 16.0, "confining_pressure_kPa": 100.0,
                        "max_axial_strain": 0.05, "axial_strain_rate_s": 0.2}
 
+    def specimen_volume_m3(self, spec) -> float:
+        return spec.conds["width_mm"] ** 2 * spec.conds["height_mm"] * 1e-9
+
     def context(self, spec) -> dict:
         c, r = spec.conds, spec.mat["particle_radius_m"]
         width, height = c["width_mm"] * 1e-3, c["height_mm"] * 1e-3

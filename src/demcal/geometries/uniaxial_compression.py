@@ -75,6 +75,9 @@ class UniaxialCompression(Geometry):
     def _along_load(self, c) -> float:
         return (c["length_mm"] if c["orientation"] == "axial" else c["diameter_mm"]) * 1e-3
 
+    def specimen_volume_m3(self, spec) -> float:
+        return math.pi / 4.0 * spec.conds["diameter_mm"] ** 2 * spec.conds["length_mm"] * 1e-9
+
     def context(self, spec) -> dict:
         c, r = spec.conds, spec.mat["particle_radius_m"]
         if c["diameter_mm"] * 1e-3 < 4 * r:

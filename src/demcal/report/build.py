@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..calibrate.tables import markdown
-from ..runs.store import atomic_write_text
+from ..fileio import atomic_write, output_folder
 from ..study import Study
 from ..versions import ladder_row
 from . import figures as fg
@@ -24,11 +24,10 @@ OWN_SUFFIXES = (".png", ".vtp", ".csv", ".md", ".html")
 
 def _fresh(folder: Path) -> None:
     """Empty the report folder of what an earlier report wrote (nothing else lives there)."""
-    folder.mkdir(parents=True, exist_ok=True)
     for path in folder.iterdir():
-        if path.is_file() and path.suffix in OWN_SUFFIXES:
-            path.unlink()
-        elif path.is_dir():
+        if (path.is_file() or path.is_symlink()) and path.suffix in OWN_SUFFIXES:
+            path.unlink()  # a link is removed itself, never followed
+        elif path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
 
 
@@ -48,8 +47,8 @@ class _Writer:
     def table(self, section: Section, name: str, title: str, frame: pd.DataFrame | None, note: str = "") -> None:
         if frame is None or frame.empty:
             return
-        atomic_write_text(self.folder / f"{name}.csv", frame.to_csv(index=False))
-        atomic_write_text(self.folder / f"{name}.md", f"# {title}\n\n{markdown(frame, 5)}" + (f"\n{note}\n" if note else ""))
+        atomic_write(self.folder / f"{name}.csv", frame.to_csv(index=False))
+        atomic_write(self.folder / f"{name}.md", f"# {title}\n\n{markdown(frame, 5)}" + (f"\n{note}\n" if note else ""))
         self.tables.append(name)
         section.parts.append(f"<h3>{html.escape(title)}</h3>{table_html(frame)}"
                              + (f"<p class=note>{html.escape(note)}</p>" if note else "")
@@ -66,7 +65,7 @@ def _ladder(record: StudyRecord) -> dict | None:
 
 def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:
     record = collect(study, runs=runs, workers=workers, quiet=quiet)
-    folder = study.outputs / REPORT_DIR
+    folder = output_folder(study.outputs, REPORT_DIR)
     _fresh(folder)
     w = _Writer(folder)
     sections = []
@@ -152,7 +151,7 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
                      f"solver runs started for this report: {record.solver_runs} (the rest came from the store)"]
     summary_lines += [html.escape(note) for note in record.notes]
     page = folder / "report.html"
-    atomic_write_text(page, page_html(f"demcal report: {study.name}", summary_lines, sections))
+    atomic_write(page, page_html(f"demcal report: {study.name}", summary_lines, sections))
     return {"report": str(page), "figures": [f.name for f in w.figures], "tables": w.tables,
             "vtk": sorted(p.name for p in folder.glob("*.vtp")), "solver_runs": record.solver_runs,
             "notes": record.notes}

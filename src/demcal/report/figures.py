@@ -2,6 +2,7 @@
 done and returns the figures it could draw from it: nothing when the study has not done that step."""
 from __future__ import annotations
 
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,6 +15,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from ..fileio import atomic_write
 from ..study import CurveMeasurement  # noqa: E402
 from .collect import StudyRecord  # noqa: E402
 
@@ -34,7 +36,9 @@ class Figure:
 
 def _save(fig, folder: Path, figure: Figure) -> Figure:
     fig.tight_layout()
-    fig.savefig(figure.path(folder), dpi=110)
+    image = io.BytesIO()
+    fig.savefig(image, format="png", dpi=110)
+    atomic_write(figure.path(folder), image.getvalue())
     plt.close(fig)
     return figure
 

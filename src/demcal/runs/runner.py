@@ -24,7 +24,7 @@ from ..solvers import SOLVERS
 from ..solvers.base import tail
 from .. import templating
 from .failures import Failure, Reason
-from .spec import RunSpec
+from .spec import RunSpec, run_key
 from .store import CorruptRun, RunResult, Store
 
 STDOUT, STDERR = "stdout.txt", "stderr.txt"
@@ -120,11 +120,14 @@ def launch(argv: list[str], run_dir: Path, env_extra: dict[str, str], timeout_s:
     return code, time.monotonic() - start
 
 
-def _refresh(stored: RunResult, adapter, geometry) -> RunResult:
-    """Responses are re-extracted from the stored raw output on every cache hit: the key names the
-    solver run (the expensive part), and an improved extractor must not be hidden by old values."""
+def _refresh(stored: RunResult, spec: RunSpec, adapter, geometry) -> RunResult:
+    """Responses are re-extracted from the stored raw output on every cache hit, for the spec asked for
+    (two specs that render the same files share one run): an improved extractor must not be hidden by
+    old values."""
+    stored.cached = True
+    stored.spec = spec
     try:
-        responses = geometry.responses(adapter.parse(stored.run_dir), stored.spec)
+        responses = geometry.responses(adapter.parse(stored.run_dir), spec)
     except Exception:  # raw output gone or no longer readable: keep what was recorded
         return stored
     if not _non_finite(responses):
@@ -137,33 +140,27 @@ def render_files(spec: RunSpec, study_dir: Path | None) -> dict[str, str]:
     return adapter.render(spec, templating.environment(spec.solver, study_dir), geometry)
 
 
+def solver_version(spec: RunSpec) -> str:
+    return f"{spec.solver} {SOLVERS[spec.solver].version()}"
+
+
+def spec_key(spec: RunSpec, study_dir: Path | None) -> str:
+    """The run key a spec would get: rendered (cheap, deterministic), then hashed."""
+    return run_key(render_files(spec, study_dir), solver_version(spec))
+
+
 def execute(spec: RunSpec, store: Store, study_dir: Path | None, timeout_s: float = 3600.0) -> RunResult:
+    """Render, look the files' key up in the store, and run only when no finished run has that key."""
     adapter, geometry = SOLVERS[spec.solver], GEOMETRIES[spec.geometry]
-    version = adapter.version()
-    key = spec.key(version)
+    version = solver_version(spec)
     warnings: list[str] = []
     previous: list[dict] = []
-    try:
-        stored = store.load(key)
-    except CorruptRun as exc:
-        moved = store.quarantine(key)
-        warnings.append(f"corrupt run directory moved to {moved}: {exc}")
-        stored = None
-    if stored is not None and stored.ok:
-        stored.cached = True
-        return _refresh(stored, adapter, geometry)
-    if stored is not None and stored.corrected_by:  # a failure handler fixed it before: use the fix
-        fixed = store.load(stored.corrected_by)
-        if fixed is not None and fixed.ok:
-            fixed.cached = True
-            return _refresh(fixed, adapter, geometry)
-    if stored is not None:  # a failed earlier attempt: run again, keep its reason
-        previous = stored.previous_failures + [stored.failure.to_json()]
+    key = "unrendered-" + spec.digest()  # until the files exist there is no run key
 
     def finish(failure: Failure | None, responses: dict | None = None, wall: float = 0.0,
                save: bool = True) -> RunResult:
         result = RunResult(key=key, spec=spec, solver_version=version, responses=responses or {},
-                           failure=failure, wall_time_s=wall, run_dir=store.run_dir(key),
+                           failure=failure, wall_time_s=wall, run_dir=store.run_dir(key) if save else None,
                            warnings=warnings, previous_failures=previous)
         if failure is None:
             result.warnings.extend(geometry.warnings(result.responses))
@@ -171,19 +168,36 @@ def execute(spec: RunSpec, store: Store, study_dir: Path | None, timeout_s: floa
             store.save(result)
         return result
 
-    missing = adapter.unavailable()
-    if missing:
-        return finish(Failure(Reason.SOLVER_NOT_FOUND, missing), save=False)
     try:
         files = render_files(spec, study_dir)
     except (NotANumber, TypeError, ResponseError, jinja2.TemplateError) as exc:
         return finish(Failure(Reason.RENDER_ERROR, f"could not render the input: {exc}"), save=False)
+    key = run_key(files, version)
+    try:
+        stored = store.load(key)
+    except CorruptRun as exc:
+        moved = store.quarantine(key)
+        warnings.append(f"damaged run directory moved to {moved}: {exc}")
+        stored = None
+    if stored is not None and stored.ok:
+        return _refresh(stored, spec, adapter, geometry)
+    if stored is not None and stored.corrected_by:  # a failure handler fixed it before: use the fix
+        try:
+            fixed = store.load(stored.corrected_by)
+        except CorruptRun:
+            fixed = None
+        if fixed is not None and fixed.ok:
+            return _refresh(fixed, fixed.spec, adapter, geometry)
+    if stored is not None:  # a failed earlier attempt: run again, keep its reason
+        previous = stored.previous_failures + [stored.failure.to_json()]
 
+    missing = adapter.unavailable()
+    if missing:
+        return finish(Failure(Reason.SOLVER_NOT_FOUND, missing), save=False)
     try:
         with store.claim(key, timeout_s) as claim:
             if claim.result is not None:  # another process ran it while we waited for its claim
-                claim.result.cached = True
-                return _refresh(claim.result, adapter, geometry)
+                return _refresh(claim.result, spec, adapter, geometry)
             return _run(spec, store, timeout_s, key, version, adapter, geometry, files, finish)
     except TimeoutError as exc:  # another live process holds the claim for longer than the run may take
         return finish(Failure(Reason.TIMEOUT, str(exc)), save=False)

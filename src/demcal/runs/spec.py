@@ -1,4 +1,10 @@
-"""The frozen run specification and its content-hash key (as signac does for job state points)."""
+"""The frozen run specification, and the run key: a hash of the files the solver is handed.
+
+The key is computed from the rendered input (deck or script and every extra file: meshes, packings)
+and the solver's version, nothing else: a change to a template, a geometry's Python, a default or a
+mapping changes a byte the solver reads and so the key; a study's name, its description or the order of
+its tables does not. The spec is kept beside the files (spec.json) for people and for the report.
+"""
 from __future__ import annotations
 
 import hashlib
@@ -19,7 +25,6 @@ class RunSpec:
 
     solver: str
     geometry: str
-    template_digest: str
     contact_law: str
     effects: tuple[str, ...]
     material: tuple[tuple[str, Any], ...]
@@ -29,15 +34,15 @@ class RunSpec:
     seed: int
 
     @classmethod
-    def make(cls, *, solver: str, geometry: str, template_digest: str, contact_law: str,
+    def make(cls, *, solver: str, geometry: str, contact_law: str,
              effects, material: Mapping, wall: Mapping, parameters: Mapping, conditions: Mapping,
              seed: int) -> "RunSpec":
-        return cls(solver, geometry, template_digest, contact_law, tuple(sorted(effects)),
+        return cls(solver, geometry, contact_law, tuple(sorted(effects)),
                    _frozen(material), _frozen(wall), _frozen(parameters), _frozen(conditions), int(seed))
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "solver": self.solver, "geometry": self.geometry, "template_digest": self.template_digest,
+            "solver": self.solver, "geometry": self.geometry,
             "contact_law": self.contact_law, "effects": list(self.effects),
             "material": dict(self.material), "wall": dict(self.wall),
             "parameters": dict(self.parameters), "conditions": dict(self.conditions), "seed": self.seed,
@@ -46,15 +51,15 @@ class RunSpec:
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> "RunSpec":
         return cls.make(**{k: data[k] for k in (
-            "solver", "geometry", "template_digest", "contact_law", "effects", "material", "wall",
+            "solver", "geometry", "contact_law", "effects", "material", "wall",
             "parameters", "conditions", "seed")})
 
     def canonical(self) -> str:
         return json.dumps(self.to_json(), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
-    def key(self, solver_version: str) -> str:
-        text = self.canonical() + "\n" + solver_version
-        return hashlib.sha256(text.encode()).hexdigest()[:KEY_LENGTH]
+    def digest(self) -> str:
+        """The spec's own hash: names a request whose input could not be rendered (it has no run key)."""
+        return hashlib.sha256(self.canonical().encode()).hexdigest()[:KEY_LENGTH]
 
     # convenient read access
     @property
@@ -72,3 +77,15 @@ class RunSpec:
     @property
     def wall_mat(self) -> dict[str, Any]:
         return dict(self.wall)
+
+
+def file_digest(content: str | bytes) -> str:
+    return hashlib.sha256(content.encode() if isinstance(content, str) else content).hexdigest()
+
+
+def run_key(files: Mapping[str, str | bytes], solver_version: str) -> str:
+    """The run key: the solver's version and every input file's name and content hash, in name order."""
+    digest = hashlib.sha256(solver_version.encode() + b"\0")
+    for name in sorted(files):
+        digest.update(name.encode() + b"\0" + file_digest(files[name]).encode() + b"\0")
+    return digest.hexdigest()[:KEY_LENGTH]

@@ -1,9 +1,10 @@
 """The content-hash store: one directory per run key under the study's `runs/` folder.
 
-A directory holds spec.json (written before the solver starts), the rendered input, the solver's
-stdout/stderr/log and raw outputs, and result.json (written last, atomically). A run is complete
-when result.json exists. A directory whose spec does not hash to its name is corrupt: reported and
-moved aside, never used.
+A directory holds spec.json (written before the solver starts: the spec, the solver version and the
+list of input files), the rendered input, the solver's stdout/stderr/log and raw outputs, and
+result.json (written last, atomically). A run is complete when result.json exists. A directory whose
+input files do not hash to its name, or whose spec.json or result.json cannot be read whole, is
+corrupt: reported and moved aside, never used.
 """
 from __future__ import annotations
 
@@ -11,32 +12,16 @@ import json
 import os
 import shutil
 import socket
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..fileio import atomic_write, output_folder
 from ..responses.curves import Curve
 from .failures import Failure
-from .spec import RunSpec
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write via a temporary file in the same folder and rename: a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+from .spec import RunSpec, run_key
 
 
 def responses_to_json(responses: dict[str, Any]) -> dict[str, Any]:
@@ -145,7 +130,7 @@ class Claim:
             private.unlink(missing_ok=True)
 
     def __enter__(self) -> "Claim":
-        self.store.root.mkdir(parents=True, exist_ok=True)
+        output_folder(self.store.root.parent, self.store.root.name)
         deadline = time.monotonic() + self.timeout_s + 60.0
         while True:
             try:
@@ -154,8 +139,8 @@ class Claim:
                 if not self._owner_alive():
                     self.path.unlink(missing_ok=True)
                     continue
-                done = self.store.load(self.key)
-                if done is not None and done.ok:
+                done = self.store.finished(self.key)
+                if done is not None:
                     self.result = done
                     return self
                 if time.monotonic() > deadline:
@@ -164,9 +149,7 @@ class Claim:
                 time.sleep(CLAIM_POLL_S)
                 continue
             self.held = True
-            done = self.store.load(self.key)  # finished between our cache check and the claim
-            if done is not None and done.ok:
-                self.result = done
+            self.result = self.store.finished(self.key)  # finished between our cache check and the claim
             return self
 
     def __exit__(self, *exc) -> None:
@@ -182,26 +165,43 @@ class Store:
         return self.root / key
 
     def verify(self, key: str) -> None:
-        """Raise CorruptRun if the directory's recorded spec does not hash to its name."""
-        spec_file = self.run_dir(key) / "spec.json"
+        """Raise CorruptRun unless the directory's input files, as listed in spec.json, hash to its name."""
+        directory = self.run_dir(key)
+        spec_file = directory / "spec.json"
         try:
             data = json.loads(spec_file.read_text())
-            actual = RunSpec.from_json(data["spec"]).key(data["solver_version"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise CorruptRun(f"{spec_file}: unreadable run specification ({exc})") from None
+            RunSpec.from_json(data["spec"])
+            files = {name: (directory / name).read_bytes() for name in data["inputs"]}
+            actual = run_key(files, data["solver_version"])
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise CorruptRun(f"{spec_file}: unreadable run specification or input file "
+                             f"({exc.__class__.__name__}: {exc})") from None
         if actual != key:
-            raise CorruptRun(f"{self.run_dir(key)}: recorded specification hashes to {actual}, not {key}")
+            raise CorruptRun(f"{directory}: its input files hash to {actual}, not {key}")
 
     def load(self, key: str) -> RunResult | None:
-        """The completed result for key, or None. Raises CorruptRun for a tampered directory."""
+        """The completed result for key, or None. Raises CorruptRun for a damaged or tampered directory."""
         result_file = self.run_dir(key) / "result.json"
         if not result_file.exists():
             return None
         self.verify(key)
-        data = json.loads(result_file.read_text())
-        if data.get("key") != key:
-            raise CorruptRun(f"{result_file}: result belongs to run {data.get('key')}, not {key}")
-        return RunResult.from_json(data, self.run_dir(key))
+        try:
+            data = json.loads(result_file.read_text())
+            if data.get("key") != key:
+                raise CorruptRun(f"{result_file}: result belongs to run {data.get('key')}, not {key}")
+            return RunResult.from_json(data, self.run_dir(key))
+        except CorruptRun:
+            raise
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise CorruptRun(f"{result_file}: unreadable result ({exc.__class__.__name__}: {exc})") from None
+
+    def finished(self, key: str) -> RunResult | None:
+        """The successful result for key, or None (also for a damaged directory: the run is redone)."""
+        try:
+            done = self.load(key)
+        except CorruptRun:
+            return None
+        return done if done is not None and done.ok else None
 
     def quarantine(self, key: str) -> Path:
         """Move a corrupt directory aside (kept for inspection) so the key can be run afresh."""
@@ -213,16 +213,19 @@ class Store:
         return Claim(self, key, timeout_s)
 
     def prepare(self, key: str, spec: RunSpec, solver_version: str, files: dict[str, str]) -> Path:
-        """A clean directory with spec.json and the rendered input files."""
-        directory = self.run_dir(key)
-        if directory.exists():
+        """A clean directory with the rendered input files and spec.json (which lists them)."""
+        directory = output_folder(self.root.parent, self.root.name) / key
+        if directory.is_symlink():  # planted: drop the link itself, never what it points to
+            directory.unlink()
+        elif directory.exists():
             shutil.rmtree(directory)  # an incomplete or failed earlier attempt
-        directory.mkdir(parents=True)
+        directory.mkdir()
         for name, text in files.items():
-            atomic_write_text(directory / name, text)
-        atomic_write_text(directory / "spec.json", json.dumps(
-            {"key": key, "solver_version": solver_version, "spec": spec.to_json()}, indent=2))
+            atomic_write(directory / name, text)
+        atomic_write(directory / "spec.json", json.dumps(
+            {"key": key, "solver_version": solver_version, "inputs": sorted(files), "spec": spec.to_json()},
+            indent=2))
         return directory
 
     def save(self, result: RunResult) -> None:
-        atomic_write_text(self.run_dir(result.key) / "result.json", json.dumps(result.to_json(), indent=1))
+        atomic_write(self.run_dir(result.key) / "result.json", json.dumps(result.to_json(), indent=1))

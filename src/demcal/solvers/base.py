@@ -32,6 +32,8 @@ def tail(path: Path, lines: int = 20) -> str:
 class SolverAdapter(ABC):
     name: str = ""
     input_file: str = ""  # the deck or script written by render()
+    override_risk: str = ""  # what a study's own template for this solver can do (said before it runs)
+    memory_per_particle_B: float = 8e3  # resident memory per particle, neighbour lists and contacts included
     description: str = ""
 
     @abstractmethod

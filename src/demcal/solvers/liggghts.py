@@ -43,6 +43,7 @@ MPI_QUIET = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader
 class LiggghtsAdapter(SolverAdapter):
     name = "liggghts"
     input_file = "in.liggghts"
+    override_risk = "a LIGGGHTS deck can run any shell command (`shell`)"
     description = "LIGGGHTS-PUBLIC (granular LAMMPS): Hertz-Mindlin, rolling friction, sjkr cohesion, meshes"
 
     @property

@@ -42,6 +42,8 @@ def _version(python: str, pypath: str) -> str:
 class YadeAdapter(SolverAdapter):
     name = "yade"
     input_file = "run.py"
+    override_risk = "a YADE script is Python, run with your permissions"
+    memory_per_particle_B = 1.2e4  # bodies, interactions and their Python-visible state
     description = "YADE (module import, no launcher): CohFrictMat bonded particles, clumps, triaxial cells"
 
     @property
