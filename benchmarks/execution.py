@@ -241,6 +241,8 @@ def _finished(store: Path) -> dict[str, int]:
     """Completed runs: key -> result.json's modification time (a re-run would change it)."""
     out = {}
     for path in store.glob("*/result.json"):
+        if ".corrupt-" in path.parent.name:  # set aside by demcal, kept for inspection
+            continue
         try:
             if json.loads(path.read_text())["ok"]:
                 out[path.parent.name] = path.stat().st_mtime_ns
@@ -297,7 +299,7 @@ def fault(root: Path, n: int) -> dict:
     import csv
     with open(study / "batch" / f"{points.stem}-results.csv") as handle:
         rows = list(csv.DictReader(handle))
-    results = [json.loads(p.read_text()) for p in store.glob("*/result.json")]
+    results = [json.loads(p.read_text()) for p in store.glob("*/result.json") if ".corrupt-" not in p.parent.name]
     rerun = sum(len(r.get("previous_failures", [])) for r in results) + len(list(store.glob("*.corrupt-*")))
     failed = Counter(r["reason"] for r in rows if r["ok"] != "True")
     now = _finished(store)

@@ -55,6 +55,10 @@ def atomic_write(path: Path, content: str | bytes) -> None:
             os.fsync(handle.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600: a colleague in the group could not read it
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a lost permission: say which file could not be written
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
