@@ -11,7 +11,7 @@ import pytest
 from demcal.diagnosis.compare import _trends, element_row, weighted_error
 from demcal.diagnosis.diagnose import analyse, candidate_effects, separating_geometries
 from demcal.diagnosis.probes import MAGNITUDES, Probe
-from demcal.diagnosis.refit import Evaluation, Hypothesis, propose, usable_magnitudes
+from demcal.diagnosis.refit import Evaluation, Hypothesis, correction, propose, unfinished, usable_magnitudes
 from demcal.diagnosis.elements import Element, elements
 from demcal.diagnosis.sensitivity import Sensitivity, Unknown, linear_fit
 from demcal.responses.curves import regions
@@ -144,6 +144,29 @@ def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():
     assert ev.magnitude[0] == pytest.approx(0.5 + 0.5 * 5.5 / 7.5, abs=0.02) and ev.predicted_chi2 < 0.05
     broken = Probe("c", ["k"], probe.magnitudes, np.array([[[0.0], [1.0], [np.nan], [2.0]]]), probe.se, [])
     assert usable_magnitudes(broken).tolist() == [0.25]
+
+
+def test_a_refit_that_overshot_a_steep_response_is_not_finished():
+    # the real run at full magnitude overshot (z +6 where the probe line said 0); the correction, exact there
+    # and at the calibrated point, bends the curve between them: the next proposal lies between the probed
+    # magnitudes, predicting a far lower chi2, so one more round is due
+    probe = Probe("cohesion", ["k"], np.array([0.0, *MAGNITUDES]), np.array([[[0.0], [0.5], [2.0], [6.0]]]),
+                  np.zeros((1, 4, 1)), [])
+    r, jw, x0 = np.array([-6.0]), np.zeros((1, 0)), np.zeros(0)
+    overshot = Evaluation(np.zeros(0), np.array([1.0]), np.zeros(1), mean=np.zeros(1), z=np.array([6.0]), chi2=36.0)
+    h = Hypothesis("cohesion", probe, [overshot])
+    delta = correction(h, r, jw, np.ones(1), x0)
+    assert delta(np.array([1.0])) == pytest.approx([6.0]) and delta(np.array([0.0])) == pytest.approx([0.0])
+    proposal = propose(r, jw, np.ones(1), x0, np.zeros(0), np.zeros(0), probe, delta, np.zeros(0), 0.3)
+    assert 0.5 < proposal.magnitude[0] < 0.7 and proposal.predicted_chi2 < 1.0
+    tau = np.array([0.3])
+    assert unfinished(overshot, proposal, tau)
+    # a refit whose next step would gain less than noise is finished, and so is one with no real point
+    close = Evaluation(np.zeros(0), np.array([0.5]), np.zeros(1), mean=np.zeros(1), z=np.array([1.5]), chi2=2.25)
+    assert not unfinished(close, proposal, tau)
+    assert not unfinished(None, proposal, tau)
+    noisy = np.array([3.0])  # 3 sd of this chi2's seed noise is larger than the gain
+    assert not unfinished(overshot, proposal, noisy)
 
 
 def test_the_refit_moves_two_parameters_of_one_effect_apart():

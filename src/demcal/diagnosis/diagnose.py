@@ -39,7 +39,8 @@ from .compare import trend_groups
 from .elements import (Evaluator, calibrated_point, comparison_seeds, distinct_runs, element_means, elements,
                        failures_of, values_by_element, write_result)
 from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import ROUNDS, TRUST, Hypothesis, chi2_noise_sd, propose, score, surrogate_z
+from .refit import (EXTRA_ROUNDS, ROUNDS, TRUST, Hypothesis, chi2_noise_sd, correction, propose, score,
+                    unfinished)
 from .sensitivity import calibrated_unknown, measure
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
@@ -191,18 +192,26 @@ def _probes(evaluator: Evaluator, study: Study, point: dict[str, float], allowed
 
 
 def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds, items):
-    """ROUNDS real evaluations of every hypothesis (all hypotheses of a round in one batch)."""
+    """ROUNDS real evaluations of every hypothesis (all hypotheses of a round in one batch), then up to
+    EXTRA_ROUNDS more for each hypothesis whose surrogate, made exact at its best real point, still predicts
+    a chi2 lower than that point's by more than noise (a steep response overshot, a step cut by the trust
+    region): the same rule for the baseline and every candidate, so no hypothesis is judged on a refit
+    that had not finished."""
     r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
     x0 = np.array([u.x0 for u in calibrated])
     lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
     measured = np.array([e.measured for e in items])
     required = np.isfinite(r)
-    offset = {h.name: np.zeros(len(r)) for h in hypotheses}
-    for k in range(ROUNDS):
-        proposals, points = [], []
+    tau = _tau(sens)
+    for k in range(ROUNDS + EXTRA_ROUNDS):
+        active, proposals, points = [], [], []
         for h in hypotheses:
             centre = h.best.coded if h.best is not None else x0
-            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, offset[h.name], centre, TRUST[min(k, len(TRUST) - 1)])
+            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, correction(h, r, jw, sigma, x0), centre,
+                         TRUST[min(k, len(TRUST) - 1)])
+            if k >= ROUNDS and not unfinished(h.best, ev, tau):
+                continue
+            active.append(h)
             proposals.append(ev)
             values = {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, ev.coded)}}
             variant = study
@@ -210,16 +219,16 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
                 values.update(setting(h.name, ev.magnitude))
                 variant = study.with_effect(h.name)
             points.append((variant, values, list(study.tests)))
-        results = evaluator.run(points, seeds, label=f"diagnose: refit round {k + 1} of {ROUNDS}")
-        for h, ev, runs in zip(hypotheses, proposals, results):
+        if not active:
+            break
+        label = f"diagnose: refit round {k + 1} of {ROUNDS}" if k < ROUNDS else \
+            f"diagnose: refit round {k + 1} ({', '.join(h.name for h in active)}: not finished)"
+        results = evaluator.run(points, seeds, label=label)
+        for h, ev, runs in zip(active, proposals, results):
             score(ev, element_means(values_by_element(runs, items), items), measured, sigma, required)
             ev.failures = failures_of(runs)
             h.evaluations.append(ev)
             h.runs += distinct_runs(runs)
-            best = h.best
-            if best is not None and math.isfinite(best.chi2):  # the surrogate made exact at the best real point
-                gap = best.z - surrogate_z(r, jw, sigma, x0, h.probe, best.coded, best.magnitude)
-                offset[h.name] = np.where(np.isfinite(gap), gap, 0.0)
 
 
 def _tau(sens) -> np.ndarray:

@@ -2,18 +2,24 @@
 reach when its parameters are fitted again together.
 
 Each hypothesis (the baseline: the calibrated parameters alone; a candidate: those plus the magnitude
-of each of the effect's parameters) gets the same budget of ROUNDS real evaluations. A round proposes a point from
-a surrogate and runs it on every test with fresh seeds (never the calibration's or the comparison's):
+of each of the effect's parameters) gets the same budget of ROUNDS real evaluations. A round proposes a
+point from a surrogate and runs it on every test with fresh seeds (never the calibration's or the
+comparison's):
 
-    z(dx, a) = r + J dx + sum_k G_k(a_k) / sigma + delta
+    z(dx, a) = r + J dx + sum_k G_k(a_k) / sigma + delta(a)
 
 r the residual at the calibrated point, J the measured sensitivities to the calibrated parameters
 (coded units), G_k(a_k) the measured change when the effect's parameter k alone is at magnitude a_k
 (linear between the probed magnitudes: cohesion's threshold and other non-linear responses are in G,
-not a tangent), delta the offset that makes the surrogate exact at the best real point so far (0 in
-the first round). The magnitudes are searched on a grid, the calibrated parameters by bounded linear
-least squares inside a trust region around the best point so far. The reported chi2 of a hypothesis
-is the lowest *measured* one of its rounds.
+not a tangent), delta what the surrogate missed at the real points so far (0 in the first round). For
+an effect of one parameter delta is interpolated over the magnitude through every real point and the
+calibrated point, so an overshoot at a large magnitude bends the curve there while a smaller magnitude
+keeps what it measured; otherwise it is the gap at the best real point. The magnitudes are searched on
+a grid, the calibrated parameters by bounded linear least squares inside a trust region around the
+best point so far. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
+
+A hypothesis whose next proposal still predicts a chi2 lower than its best measured one by more than
+noise gets up to EXTRA_ROUNDS more (`unfinished`): the same rule for the baseline and every candidate.
 """
 from __future__ import annotations
 
@@ -23,11 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import lsq_linear
+from scipy.stats import chi2 as chi2_dist
 
 from .probes import Probe
 
 ROUNDS = 2
-TRUST = (0.6, 0.3)  # coded units of the calibration ranges, per round
+EXTRA_ROUNDS = 1  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
+TRUST = (0.6, 0.3)  # coded units of the calibration ranges, per round (the last for every later one)
 GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
 
 
@@ -88,16 +96,18 @@ def _grid(tops: np.ndarray) -> list[np.ndarray]:
 
 
 def propose(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            probe: Probe | None, offset: np.ndarray, centre: np.ndarray, trust: float) -> Evaluation:
+            probe: Probe | None, offset, centre: np.ndarray, trust: float) -> Evaluation:
     """The surrogate's best point: magnitudes on a grid, calibrated coordinates by bounded least squares.
-    r, offset in z units; x0, lower, upper, centre in coded units."""
+    r and the offset (a vector, or a function of the magnitudes: `correction`) in z units; x0, lower, upper,
+    centre in coded units."""
+    delta = offset if callable(offset) else (lambda a: offset)
     ok = np.isfinite(r)
     lo = np.maximum(lower, centre - trust) - x0
     hi = np.minimum(upper, centre + trust) - x0
     hi = np.maximum(hi, lo + 1e-12)
     best = None
     for a in _grid(usable_magnitudes(probe)):
-        base = r + _shift(probe, a, len(r)) / sigma + offset
+        base = r + _shift(probe, a, len(r)) / sigma + delta(a)
         if jw.shape[1]:
             dx = lsq_linear(jw[ok], -base[ok], bounds=(lo, hi), method="bvls").x
         else:
@@ -112,6 +122,24 @@ def propose(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, lo
 def surrogate_z(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, probe: Probe | None,
                 coded: np.ndarray, a: np.ndarray) -> np.ndarray:
     return r + (jw @ (coded - x0) if jw.shape[1] else 0.0) + _shift(probe, a, len(r)) / sigma
+
+
+def correction(h: Hypothesis, r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray):
+    """delta(a): what the surrogate missed at the hypothesis's real points (see the module's text)."""
+    done = [e for e in h.evaluations if e.z.size and math.isfinite(e.chi2)]
+    if not done:
+        return lambda a: np.zeros(len(r))
+    gaps = [e.z - surrogate_z(r, jw, sigma, x0, h.probe, e.coded, e.magnitude) for e in done]
+    gaps = [np.where(np.isfinite(g), g, 0.0) for g in gaps]
+    if h.probe is None or len(h.probe.parameters) != 1:
+        best = gaps[min(range(len(done)), key=lambda i: done[i].chi2)]
+        return lambda a: best
+    by_magnitude: dict[float, list[np.ndarray]] = {0.0: [np.zeros(len(r))]}  # exact at the calibrated point
+    for e, g in zip(done, gaps):
+        by_magnitude.setdefault(float(e.magnitude[0]), []).append(g)
+    mags = np.array(sorted(by_magnitude))
+    table = np.array([np.mean(by_magnitude[m], axis=0) for m in mags])
+    return lambda a: np.array([np.interp(float(a[0]), mags, table[:, i]) for i in range(len(r))])
 
 
 def score(evaluation: Evaluation, means: np.ndarray, measured: np.ndarray, sigma: np.ndarray,
@@ -131,3 +159,13 @@ def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
     scatter of a mean over the replicates, in units of sigma): var(z^2) = 4 z^2 tau^2 + 2 tau^4."""
     ok = np.isfinite(z) & np.isfinite(tau)
     return float(math.sqrt(np.sum(4 * z[ok] ** 2 * tau[ok] ** 2 + 2 * tau[ok] ** 4)))
+
+
+def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -> bool:
+    """The next proposal (made from the surrogate made exact at the best real point) predicts a chi2 lower
+    than the best measured one by more than noise: 3 sd of that chi2's seed noise, and at least
+    chi2_99(1), so a single element's noise cannot keep a refit going."""
+    if best is None or not math.isfinite(best.chi2):
+        return False
+    margin = max(float(chi2_dist.ppf(0.99, 1)), 3.0 * chi2_noise_sd(best.z, tau))
+    return best.chi2 - proposal.predicted_chi2 > margin
