@@ -105,3 +105,29 @@ def test_a_damaged_run_folder_is_set_aside_named_and_run_again(tmp_path, damage)
         assert list(run_dir.parent.glob(f"{first['key']}.corrupt-*"))  # kept for inspection
     third = json.loads(demcal("run", str(folder), "--test", "drop", "--json", check=True).stdout)
     assert third["cached"]
+
+
+def test_runs_lists_the_store_and_show_prints_one_run(tmp_path):
+    folder = write_study(tmp_path / "drop", DROP.replace("[[tests]]", "[parameters]\nrestitution_pw = { low = 0.3, high = 0.8 }\n\n[[tests]]"))
+    keys = [json.loads(demcal("run", str(folder), "--test", "drop", "--set", f"restitution_pw={e}", "--json",
+                              check=True).stdout)["key"] for e in (0.4, 0.7)]
+    listed = json.loads(demcal("runs", str(folder), "--json", check=True).stdout)
+    assert sorted(r["key"] for r in listed) == sorted(keys)
+    assert all(r["test"] == "drop" and r["state"] == "ok" for r in listed)
+    only = json.loads(demcal("runs", str(folder), "--where", "restitution_pw=0.7", "--json", check=True).stdout)
+    assert [r["key"] for r in only] == [keys[1]] and only[0]["parameters"]["restitution_pw"] == 0.7
+    assert json.loads(demcal("runs", str(folder), "--failed", "--json", check=True).stdout) == []
+    table = demcal("runs", str(folder), check=True).stdout
+    assert keys[0] in table and "restitution_pw" in table and "2 run(s)" in table
+
+    shown = demcal("show", str(folder), keys[0], check=True).stdout
+    assert "restitution_velocity" in shown and "in.liggghts" in shown and "restitution_pw = 0.4" in shown
+    record = json.loads(demcal("show", str(folder), keys[0], "--json", check=True).stdout)
+    assert record["spec"]["parameters"]["restitution_pw"] == 0.4 and "trajectory.txt" in record["files"]
+
+    (folder / "runs" / keys[1] / "result.json").write_text("[]")  # listed as damaged, not moved by a listing
+    damaged = json.loads(demcal("runs", str(folder), "--failed", "--json", check=True).stdout)
+    assert [(r["key"], r["state"]) for r in damaged] == [(keys[1], "damaged")]
+    assert (folder / "runs" / keys[1]).is_dir()
+    bad = demcal("show", str(folder), "nonsense")
+    assert bad.returncode == 2 and "24 hexadecimal digits" in bad.stderr and "Traceback" not in bad.stderr

@@ -20,17 +20,17 @@ from .numbers import NotANumber, parse_number
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
 
 
-def _overrides(pairs: list[str]) -> dict[str, float]:
+def _overrides(pairs: list[str], option: str = "--set") -> dict[str, float]:
     out, problems = {}, []
     for pair in pairs or []:
         name, sep, text = pair.partition("=")
         if not sep or not name.strip():
-            problems.append(Problem("--set", pair, "expected name=value", "name=number"))
+            problems.append(Problem(option, pair, "expected name=value", "name=number"))
             continue
         try:
             out[name.strip()] = parse_number(text, name.strip())
         except NotANumber as exc:
-            problems.append(Problem("--set", name.strip(), str(exc), "a finite number"))
+            problems.append(Problem(option, name.strip(), str(exc), "a finite number"))
     if problems:
         raise StudyInvalid(problems)
     return out
@@ -407,6 +407,61 @@ def cmd_ladder(args) -> int:
     return EXIT_OK
 
 
+def cmd_runs(args) -> int:
+    from .runs.listing import matches, rows
+    from .study import load
+    study = load(args.study)
+    test = study.test(args.test).name if args.test else None
+    where = _overrides(args.where, "--where")
+    found = [r for r in rows(study) if matches(r, test, where, args.failed)]
+    if args.json:
+        print(json.dumps([r.to_json() for r in found]))
+        return EXIT_OK
+    shown = [n for n, s in study.parameters.items() if s.calibrated] or list(study.parameters)[:3]
+    header = ["key", "test", "state", "seed", "wall s"] + shown
+    table = [header] + [[r.key, r.test, r.state, str(r.result.spec.seed) if r.result else "-",
+                         f"{r.result.wall_time_s:.1f}" if r.result else "-"]
+                        + [f"{r.result.spec.params.get(n, float('nan')):.6g}" if r.result else "-" for n in shown]
+                        for r in found]
+    widths = [max(len(row[i]) for row in table) for i in range(len(header))]
+    for row in table:
+        print("  ".join(printable(cell).ljust(w) for cell, w in zip(row, widths)).rstrip())
+    print(f"{len(found)} run(s) in {study.store.root}" + (f" of {sum(1 for _ in rows(study))}" if
+                                                           (test or where or args.failed) else ""))
+    return EXIT_OK
+
+
+def cmd_show(args) -> int:
+    from .runs.listing import KEY, files_of
+    from .runs.store import CorruptRun
+    from .study import load
+    study = load(args.study)
+    if not KEY.match(args.key):
+        raise DemcalError(f"KEY {printable(args.key)}: a run key is 24 hexadecimal digits (see `demcal runs`)")
+    try:
+        result = study.store.load(args.key)
+    except CorruptRun as exc:
+        raise DemcalError(f"run {args.key} is damaged: {exc}; it is set aside and made again when next asked for") \
+            from None
+    if result is None:
+        raise DemcalError(f"no finished run {args.key} in {study.store.root} (see `demcal runs`)")
+    record = {**result.to_json(), "run_dir": str(result.run_dir), "files": dict(files_of(result.run_dir))}
+    if args.json:
+        print(json.dumps(record))
+        return EXIT_OK
+    spec = result.spec
+    print(f"run {result.key}: {spec.geometry} on {result.solver_version}, seed {spec.seed}, "
+          f"{'ok' if result.ok else 'FAILED ' + str(result.failure)}, {result.wall_time_s:.1f} s")
+    print(f"  model: {spec.contact_law} + [{', '.join(spec.effects) or 'no effects'}]")
+    for title, values in (("parameters", spec.params), ("conditions", spec.conds)):
+        print(f"  {title}: " + ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}"
+                                         for k, v in values.items()))
+    for name, value in result.scalars().items():
+        print(f"  {name:28s} {value:12.6g}")
+    print(f"  files in {result.run_dir}: " + ", ".join(f"{n} ({size} B)" for n, size in record["files"].items()))
+    return EXIT_OK
+
+
 def cmd_batch(args) -> int:
     """Every row of a parameter table x tests x replicate seeds; a tidy results table."""
     import csv
@@ -692,6 +747,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("effect", metavar="EFFECT", help="see `demcal effects`")
     p.add_argument("--range", action="append", metavar="[NAME=]LOW,HIGH",
                    help="calibration range of the effect's parameter (repeatable; default: the registry's)")
+
+    p = study_command("runs", "list the study's stored runs (key, test, state, seed, wall time, parameters)",
+                      cmd_runs)
+    p.add_argument("--test", help="only the runs of this test")
+    p.add_argument("--where", action="append", metavar="NAME=VALUE", default=[],
+                   help="only runs with this parameter value (repeatable)")
+    p.add_argument("--failed", action="store_true", help="only runs that failed, are unfinished or damaged")
+    p.add_argument("--json", action="store_true", help="print the rows as one JSON list")
+    p = study_command("show", "one stored run: its spec, responses and files", cmd_show)
+    p.add_argument("key", metavar="KEY", help="a run key (see `demcal runs`)")
+    p.add_argument("--json", action="store_true", help="print the run as one JSON object")
 
     p = study_command("batch", "run every row of a parameter table on the study's tests; write a results table",
                       cmd_batch)
