@@ -117,6 +117,23 @@ def test_two_candidates_within_noise_of_each_other_cannot_be_told_apart(tmp_path
     assert "Cannot be told apart" in d["verdict"]
 
 
+def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise_bar(tmp_path):
+    # noisy heaps (simulation std 2 deg): cohesion clears the bar of "something is missing"; rolling
+    # resistance does not by itself, but it improves the fit by AIC and chi2_95 and lies within noise of
+    # cohesion: the data cannot say which; an alternative that explains nothing does not tie
+    probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
+    d = _case(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [2.0, -2.0])},
+              probes, sim_std=2.0)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    assert rows["cohesion"]["beyond_noise"] and not rows["rolling_resistance"]["beyond_noise"]
+    assert rows["rolling_resistance"]["plausible"]
+    assert d["verdict_kind"] == "indistinguishable", d["verdict"]
+    assert d["indistinguishable"][0]["effects"] == ["cohesion", "rolling_resistance"]
+    d = _case(tmp_path / "b", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [3.0, -2.5])},
+              probes, sim_std=2.0)
+    assert d["verdict_kind"] == "missing" and not d["indistinguishable"], d["verdict"]
+
+
 def test_within_noise_says_nothing_is_missing(tmp_path):
     d = _case(tmp_path, [0.9, -1.2], {"cohesion": (0.25, [0.5, -0.9])}, {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
     assert d["within_noise"] and not d["candidates"][0]["beyond_noise"]

@@ -13,8 +13,9 @@ Every number a verdict rests on is measured with real solver runs:
    residual trend in the observable's unit, and the trend each candidate produces in its probes. A
    candidate that would change the level but pushes the trend the wrong way is not the answer.
 4. Verdict, one of: "missing" (one candidate lowers chi2 beyond noise, matches the trends, and no other
-   comes close), "indistinguishable" (two or more do, within noise of each other: the tests that would
-   separate them are named), "nothing" (the refitted baseline is within noise and no candidate is
+   comes close), "indistinguishable" (another that matches the trends and improves the fit plausibly,
+   by AIC and chi2_95 of its parameters, lies within noise of it: the tests that would separate them are
+   named), "nothing" (the refitted baseline is within noise and no candidate is
    beyond it), "outside" (the misfit exceeds noise and no registered candidate explains it).
 
 Beyond noise: the chi2 reduction over the refitted baseline exceeds the 99 % point of chi-square with
@@ -306,6 +307,9 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
         seen = h.probe.seen(items)
         trends = _trend_signatures(groups, items, sens, h.probe, magnitude)
         beyond = bool(reduction > threshold and seen.any())
+        # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
+        # alone (the seed-noise bar asks whether anything is missing, not which)
+        plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
         left = zc[np.isfinite(zc)]
         within_after = bool(row["chi2_after"] <= chi2_dist.ppf(0.95, max(1, n - p - k))
                             and np.all(np.abs(left) <= WITHIN_NOISE_Z))
@@ -315,7 +319,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
             "parameters": setting(h.name, found),
             "fraction_explained": max(0.0, reduction) / chi2_0 if chi2_0 > 0 else 0.0,
             "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
-            "beyond_noise": beyond, "within_noise_after": within_after,
+            "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
             "matches_trends": all(t["matches"] for t in trends), "trends": trends,
             "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
             "not_run_on": sorted(moot_tests(study, h.name)),
@@ -345,12 +349,17 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
 
 
 def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
-    """Candidates that lower chi2 beyond noise, match the trends, and lie within noise of the best."""
-    real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
-    if len(real) < 2:
+    """The best candidate beyond noise that matches the trends, and every other candidate that matches
+    them, improves the fit plausibly (AIC and chi2_95 of its parameters: `plausible`) and lies within
+    noise of it: the data cannot tell them apart, whether or not the other clears the bar of "something
+    is missing" by itself."""
+    leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
+    if not leaders:
         return []
-    best, out = real[0], []
-    for other in real[1:]:
+    best, out = leaders[0], []
+    for other in ranked:
+        if other is best or not (other["matches_trends"] and other["plausible"]):
+            continue
         gap = other["chi2_after"] - best["chi2_after"]
         if gap < max(float(chi2_dist.ppf(0.95, 1)), TIE_Z * math.hypot(best["chi2_noise_sd"], other["chi2_noise_sd"])):
             za, zb = best["z_after"], other["z_after"]
