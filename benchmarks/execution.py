@@ -39,6 +39,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
+from test_execution_real import solver_processes_in  # noqa: E402  (the suite's own check, one definition)
 
 STUDY = """
 [study]
@@ -189,19 +190,6 @@ def load_test(root: Path, n: int, executor: str) -> dict:
             "peak_rss_mb": peak / 1024, "rss_before_mb": before / 1024}
 
 
-def solver_processes_in(store: Path) -> list[int]:
-    """PIDs of processes whose working directory is inside the store (the solvers demcal started)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if str(store.resolve()) in os.readlink(entry / "cwd"):
-                    found.append(int(entry.name))
-            except OSError:
-                continue
-    return found
-
-
 def _kill(pid: int) -> bool:
     try:
         os.kill(pid, signal.SIGKILL)
@@ -233,7 +221,8 @@ class Chaos(threading.Thread):
             if len(finished) > 20 and len(self.corrupted) < 2 and self.rng.random() < 0.3:
                 path = self.rng.choice(finished)
                 if path.parent.name not in self.corrupted:
-                    path.write_text(path.read_text()[: len(path.read_text()) // 2])
+                    whole = path.read_text()
+                    path.write_text(whole[: len(whole) // 2])
                     self.corrupted.append(path.parent.name)
 
 

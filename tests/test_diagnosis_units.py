@@ -157,7 +157,7 @@ def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():
     probe = Probe("cohesion", ["k"], np.array([0.0, *MAGNITUDES]), np.array([[[0.0], [0.0], [0.5], [8.0]]]),
                   np.zeros((1, 4, 1)), [])
     ev = propose(np.array([-6.0]), np.zeros((1, 0)), np.array([1.0]), np.zeros(0), np.zeros(0), np.zeros(0), probe,
-                 np.zeros(1), np.zeros(0), 0.5)
+                 lambda a: np.zeros(1), np.zeros(0), 0.5)
     assert ev.magnitude[0] == pytest.approx(0.5 + 0.5 * 5.5 / 7.5, abs=0.02) and ev.predicted_chi2 < 0.05
     broken = Probe("c", ["k"], probe.magnitudes, np.array([[[0.0], [1.0], [np.nan], [2.0]]]), probe.se, [])
     assert usable_magnitudes(broken).tolist() == [0.25]
@@ -193,7 +193,7 @@ def test_the_refit_moves_two_parameters_of_one_effect_apart():
     shift[1, 1:, :] = [[1.0, 3.0], [2.0, 6.0], [4.0, 12.0]]
     probe = Probe("rolling_resistance", ["pp", "pw"], np.array([0.0, *MAGNITUDES]), shift, np.zeros((2, 4, 2)), [])
     ev = propose(np.array([-4.0, 0.0]), np.zeros((2, 0)), np.ones(2), np.zeros(0), np.zeros(0), np.zeros(0), probe,
-                 np.zeros(2), np.zeros(0), 0.5)
+                 lambda a: np.zeros(2), np.zeros(0), 0.5)
     assert ev.magnitude.tolist() == pytest.approx([1.0, 0.0]) and ev.predicted_chi2 < 1e-9
 
 

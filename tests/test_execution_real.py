@@ -81,21 +81,27 @@ def solver_processes_in(store: Path) -> list[int]:
     return found
 
 
-def test_sigkill_of_a_batch_loses_no_run_and_the_resume_repeats_none(tmp_path):
-    study = incline_study(tmp_path, hold_time_s=0.06)  # about 2 s per run
-    table = points_table(study, [(0.2 + 0.05 * i, 0.02 * i) for i in range(8)])
-    store = study / "runs"
-    process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "batch", str(study), "--table", str(table),
-                                "--workers", "1", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+def sigkill_mid_run(args: list[str], store: Path, finished: int) -> None:
+    """Start `demcal ARGS`, SIGKILL it once `finished` runs have completed and another is under way (its
+    claim exists), and wait for it to end."""
+    process = subprocess.Popen([sys.executable, "-m", "demcal.cli", *args], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE)
     deadline = time.monotonic() + 600  # a wait for a state, not a time limit: a slow machine only waits longer
-    # kill while a run is under way (its claim exists) and at least two have completed
+
     def ready() -> bool:
-        return len(list(store.glob("*/result.json"))) >= 2 and bool(list(store.glob("*.claim")))
+        return len(list(store.glob("*/result.json"))) >= finished and bool(list(store.glob("*.claim")))
     while time.monotonic() < deadline and process.poll() is None and not ready():
         time.sleep(0.02)
     assert process.poll() is None, process.stderr.read().decode()
     process.send_signal(signal.SIGKILL)
     process.wait()
+
+
+def test_sigkill_of_a_batch_loses_no_run_and_the_resume_repeats_none(tmp_path):
+    study = incline_study(tmp_path, hold_time_s=0.06)  # about 2 s per run
+    table = points_table(study, [(0.2 + 0.05 * i, 0.02 * i) for i in range(8)])
+    store = study / "runs"
+    sigkill_mid_run(["batch", str(study), "--table", str(table), "--workers", "1", "--quiet"], store, finished=2)
     time.sleep(1.0)
     assert solver_processes_in(store) == [], "the solver outlived a SIGKILL of demcal"
     done = {p.parent.name: p.stat().st_mtime_ns for p in store.glob("*/result.json")}
@@ -238,16 +244,7 @@ def test_a_calibration_killed_mid_stage_resumes_to_the_uninterrupted_summary(tmp
 
     killed = write_study(tmp_path / "killed", study_text)
     store = killed / "runs"
-    process = subprocess.Popen([sys.executable, "-m", "demcal.cli", "calibrate", str(killed), "--workers", "1",
-                                "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 600  # a wait for a state, not a time limit
-    def mid_stage() -> bool:  # some screening runs done, one under way
-        return len(list(store.glob("*/result.json"))) >= 3 and bool(list(store.glob("*.claim")))
-    while time.monotonic() < deadline and process.poll() is None and not mid_stage():
-        time.sleep(0.02)
-    assert process.poll() is None, process.stderr.read().decode()
-    process.send_signal(signal.SIGKILL)
-    process.wait()
+    sigkill_mid_run(["calibrate", str(killed), "--workers", "1", "--quiet"], store, finished=3)  # mid-screen
     done = {p.parent.name: p.stat().st_mtime_ns for p in store.glob("*/result.json")}
 
     resumed = json.loads(demcal("calibrate", str(killed), "--json", "--workers", "1", check=True).stdout)

@@ -59,12 +59,11 @@ def _units(geometry) -> dict[str, str]:
     return {o.name: o.unit for o in geometry.observables}
 
 
-def _say_overrides(study_arg: str) -> None:
+def _say_overrides(args) -> None:
     """A study's own templates go into the solver's input: say so before anything is read, run or trusted."""
     from .solvers import SOLVERS
     from .templating import overrides
-    path = Path(study_arg)
-    folder = path.parent if path.suffix == ".toml" else path
+    folder = _study_folder(args)
     for solver in SOLVERS:
         names = overrides(solver, folder)
         if not names:
@@ -76,7 +75,7 @@ def _say_overrides(study_arg: str) -> None:
 
 def cmd_validate(args) -> int:
     from .study import load
-    _say_overrides(args.study)
+    _say_overrides(args)
     study = load(args.study)
     print(f"{study.file}: valid")
     print(f"  model: {study.model.contact_law} + [{', '.join(study.model.effects) or 'no effects'}]")
@@ -92,7 +91,7 @@ def cmd_validate(args) -> int:
 def cmd_render(args) -> int:
     from .runs.runner import render_files
     from .study import load
-    _say_overrides(args.study)
+    _say_overrides(args)
     study = load(args.study)
     spec = study.spec(study.test(args.test).name, _overrides(args.set), args.seed)
     files = render_files(spec, study.folder)
@@ -110,7 +109,7 @@ def cmd_run(args) -> int:
     from .runs.executors import Job, run_job
     from .runs.store import responses_to_json
     from .study import load
-    _say_overrides(args.study)
+    _say_overrides(args)
     study = load(args.study)
     test = study.test(args.test)
     spec = study.spec(test.name, _overrides(args.set), args.seed)
@@ -413,7 +412,8 @@ def cmd_runs(args) -> int:
     study = load(args.study)
     test = study.test(args.test).name if args.test else None
     where = _overrides(args.where, "--where")
-    found = [r for r in rows(study) if matches(r, test, where, args.failed)]
+    every = rows(study)
+    found = [r for r in every if matches(r, test, where, args.failed)]
     if args.json:
         print(json.dumps([r.to_json() for r in found]))
         return EXIT_OK
@@ -426,7 +426,7 @@ def cmd_runs(args) -> int:
     widths = [max(len(row[i]) for row in table) for i in range(len(header))]
     for row in table:
         print("  ".join(printable(cell).ljust(w) for cell, w in zip(row, widths)).rstrip())
-    print(f"{len(found)} run(s) in {study.store.root}" + (f" of {sum(1 for _ in rows(study))}" if
+    print(f"{len(found)} run(s) in {study.store.root}" + (f" of {len(every)}" if
                                                            (test or where or args.failed) else ""))
     return EXIT_OK
 

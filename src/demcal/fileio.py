@@ -12,18 +12,30 @@ import os
 import tempfile
 from pathlib import Path
 
+
 class UnsafeOutput(OSError):
     """An output path demcal will not write: a symbolic link, or a file where a folder belongs."""
 
+
 def _umask() -> int:
+    """The process's umask, read without changing it (Linux /proc): os.umask can only be read by setting
+    it, which would open a window in which another thread's files get the wrong mode."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
 
 def _refuse_link(path: Path) -> None:
     if path.is_symlink():
         raise UnsafeOutput(f"{path} is a symbolic link (to {os.readlink(path)}); demcal does not write "
                            "through links: remove it or give another folder")
+
 
 def output_folder(root: Path, *parts: str) -> Path:
     """root/part/... created as needed; refuses a symbolic link at root/part or any level below it,
@@ -38,6 +50,7 @@ def output_folder(root: Path, *parts: str) -> Path:
             raise UnsafeOutput(f"{folder} is a file, not a folder")
     folder.mkdir(parents=True, exist_ok=True)
     return folder
+
 
 def atomic_write(path: Path, content: str | bytes) -> None:
     """Write via a temporary file in the same folder and rename: a reader never sees half a file, and a
@@ -55,12 +68,9 @@ def atomic_write(path: Path, content: str | bytes) -> None:
             os.fsync(handle.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600: a colleague in the group could not read it
         os.replace(tmp, path)
-    except OSError as exc:  # a full disk, a lost permission: say which file could not be written
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if isinstance(exc, OSError):  # a full disk, a lost permission: say which file could not be written
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
         raise
-

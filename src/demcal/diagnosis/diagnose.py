@@ -194,7 +194,7 @@ def _probes(evaluator: Evaluator, study: Study, point: dict[str, float], allowed
 
 def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds, items):
     """ROUNDS real evaluations of every hypothesis (all hypotheses of a round in one batch), then up to
-    EXTRA_ROUNDS more for each hypothesis whose surrogate, made exact at its best real point, still predicts
+    EXTRA_ROUNDS more for each hypothesis whose surrogate, corrected at its real points, still predicts
     a chi2 lower than that point's by more than noise (a steep response overshot, a step cut by the trust
     region): the same rule for the baseline and every candidate, so no hypothesis is judged on a refit
     that had not finished."""

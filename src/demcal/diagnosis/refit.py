@@ -96,11 +96,10 @@ def _grid(tops: np.ndarray) -> list[np.ndarray]:
 
 
 def propose(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            probe: Probe | None, offset, centre: np.ndarray, trust: float) -> Evaluation:
+            probe: Probe | None, delta, centre: np.ndarray, trust: float) -> Evaluation:
     """The surrogate's best point: magnitudes on a grid, calibrated coordinates by bounded least squares.
-    r and the offset (a vector, or a function of the magnitudes: `correction`) in z units; x0, lower, upper,
-    centre in coded units."""
-    delta = offset if callable(offset) else (lambda a: offset)
+    r and delta (a function of the magnitudes: `correction`) in z units; x0, lower, upper, centre in coded
+    units."""
     ok = np.isfinite(r)
     lo = np.maximum(lower, centre - trust) - x0
     hi = np.minimum(upper, centre + trust) - x0
@@ -162,7 +161,7 @@ def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
 
 
 def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -> bool:
-    """The next proposal (made from the surrogate made exact at the best real point) predicts a chi2 lower
+    """The next proposal (from the surrogate corrected at the real points so far) predicts a chi2 lower
     than the best measured one by more than noise: 3 sd of that chi2's seed noise, and at least
     chi2_99(1), so a single element's noise cannot keep a refit going."""
     if best is None or not math.isfinite(best.chi2):
