@@ -600,3 +600,39 @@ def test_liggghts_version_probe_reads_the_version_and_leaves_no_log_behind(tmp_p
     monkeypatch.chdir(tmp_path)  # LIGGGHTS writes log.liggghts into the working folder unless told not to
     assert _version.__wrapped__("liggghts").startswith("LIGGGHTS-PUBLIC")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_yade_rigid_tools_carry_the_load_and_free_the_beam(bending_study):
+    """Rigid supports, punch and platens are separate bodies whose forces are read: they must carry the load
+    (a tool that never touched the specimen reads zero), balance at the peak, and the beam on rigid bars is
+    softer than on the particle supports, which hold two rows of particles and so clamp the beam's ends
+    (benchmarks/rigid_tools.py measures the difference on a long beam against beam theory)."""
+    particles = run(bending_study, "bending")
+    rigid = run(bending_study, "bending", conditions={"tools": "rigid"})
+    assert particles.ok and rigid.ok, (particles.failure, rigid.failure)
+    print(f"bending slope: particle tools {particles.responses['elastic_slope_N_mm']:.3g} N/mm, "
+          f"rigid {rigid.responses['elastic_slope_N_mm']:.3g} N/mm; peak {rigid.responses['peak_force_N']:.3g} N")
+    assert rigid.responses["peak_force_N"] > 0.25 * particles.responses["peak_force_N"] > 0
+    assert 0.9 <= rigid.responses["quasi_static_ratio"] <= 1.12
+    assert rigid.responses["elastic_slope_N_mm"] < particles.responses["elastic_slope_N_mm"]
+    assert rigid.responses["bonds_broken_fraction"] > 0  # loaded to failure, not pushed through air
+
+
+def test_yade_rigid_platens_compress_the_specimen(tmp_path):
+    folder = _compression_study(tmp_path, "axial")
+    rigid = run(folder, "compression", conditions={"tools": "rigid", "max_strain": 0.1, "plate_speed_m_s": 0.002})
+    assert rigid.ok, rigid.failure
+    print(f"rigid platens: peak {rigid.responses['peak_force_N']:.3g} N at strain {rigid.responses['strain_at_peak']:.3g}, "
+          f"bottom/top {rigid.responses['quasi_static_ratio']:.3f}")
+    assert rigid.responses["peak_force_N"] > 5.0  # the tiny specimen carries ~180 N on particle platens
+    assert 0.9 <= rigid.responses["quasi_static_ratio"] <= 1.12
+
+
+def test_direct_tension_refuses_rigid_grips(tmp_path):
+    folder = _compression_study(tmp_path, "axial")
+    text = (folder / "study.toml").read_text().replace('density_scaling = 10.0\nspheres_in_cell = 200\nmax_strain = 0.02',
+                                                       'density_scaling = 10.0\nspheres_in_cell = 200\nmax_strain = 0.02\n'
+                                                       'tools = "rigid"')
+    (folder / "study.toml").write_text(text)
+    out = demcal("validate", str(folder))
+    assert out.returncode != 0 and "tools" in out.stdout + out.stderr, out.stdout + out.stderr

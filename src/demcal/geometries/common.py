@@ -104,3 +104,13 @@ def bond_contacts_condition():
                      "replace: a bond's springs replace the contact's while it holds; parallel: they add to the "
                      "contact springs (EDEM BondingV2 and PFC's parallel bond: bonded particles also push by "
                      "their contact law, whose modulus then sets the stiffness)", choices=("replace", "parallel"))
+
+
+def tools_condition(what: str):
+    """Whether the loading tools are the specimen's own particles or rigid bodies as in a laboratory."""
+    from .base import Condition
+    return Condition("tools", "", "particles",
+                     f"particles: the {what} are the specimen's own particles, held or driven (bonded, frictionless); "
+                     f"rigid: the {what} are rigid bodies of their own material (10 x the particles' modulus, "
+                     "friction_pw, never bonded) and the forces are read from them, as a laboratory's steel tools",
+                     choices=("particles", "rigid"))

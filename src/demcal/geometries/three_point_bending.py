@@ -12,7 +12,7 @@ import numpy as np
 from ..responses import curves
 from ..responses.curves import Curve
 from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
-from .common import bond_contacts_condition
+from .common import bond_contacts_condition, tools_condition
 
 QUASI_STATIC_MIN = 0.9
 
@@ -32,6 +32,7 @@ class ThreePointBending(Geometry):
                                          "force_displacement")}
     conditions = (
         bond_contacts_condition(),
+        tools_condition("supports and the punch"),
         Condition("cross_section", "", "rectangular", "rectangular strip (the shell paper) or round beam (a branch, "
                   "diameter = beam_height_mm)", choices=("rectangular", "round")),
         Condition("beam_length_mm", "mm", 60.0, "beam length (along x)", 1.0, 2000.0),
@@ -71,7 +72,7 @@ class ThreePointBending(Geometry):
             raise ResponseError("render_error", "span_mm must be shorter than beam_length_mm")
         return {"length_m": c["beam_length_mm"] * 1e-3, "width_m": c["beam_width_mm"] * 1e-3,
                 "height_m": c["beam_height_mm"] * 1e-3, "span_m": c["span_mm"] * 1e-3,
-                "max_deflection_m": c["max_deflection_mm"] * 1e-3,
+                "max_deflection_m": c["max_deflection_mm"] * 1e-3, "rigid_tools": c["tools"] == "rigid",
                 # line supports and a line punch: the particles within one radius of each line
                 "support_half_width_m": 1.01 * r, "punch_half_width_m": 1.01 * r}
 

@@ -16,7 +16,7 @@ import numpy as np
 from ..responses import curves
 from ..responses.curves import Curve
 from .base import Condition, ConditionsView, FinalState, Geometry, Observable, ResponseError, register
-from .common import bond_contacts_condition
+from .common import bond_contacts_condition, tools_condition
 from .three_point_bending import quasi_static_warning
 
 
@@ -34,6 +34,7 @@ class UniaxialCompression(Geometry):
                "bond_strength_scatter": ("peak_force_N", "strain_at_peak", "work_to_peak_mJ", "force_displacement")}
     conditions = (
         bond_contacts_condition(),
+        tools_condition("plates"),
         Condition("orientation", "", "axial", "axial: standing on its end; radial: lying on its side",
                   choices=("axial", "radial")),
         Condition("diameter_mm", "mm", 10.0, "specimen diameter", 0.5, 1000.0),
@@ -84,7 +85,7 @@ class UniaxialCompression(Geometry):
             raise ResponseError("render_error", "diameter_mm must be at least 4 particle radii")
         return {"diameter_m": c["diameter_mm"] * 1e-3, "length_m": c["length_mm"] * 1e-3,
                 "max_displacement_m": c["max_strain"] * self._along_load(c), "direction": self.direction,
-                "orientation": c["orientation"]}
+                "orientation": c["orientation"], "rigid_tools": c.get("tools", "particles") == "rigid"}
 
     def responses(self, raw, spec) -> dict:
         c = spec.conds
@@ -121,7 +122,7 @@ class DirectTension(UniaxialCompression):
         Condition(c.name, c.unit, c.default, c.description.replace("top plate", "top grip"), c.lower, c.upper,
                   c.integer, c.choices) if c.name != "max_strain" else
         Condition("max_strain", "1", 0.01, "stop at this elongation / specimen length", 1e-4, 0.5)
-        for c in UniaxialCompression.conditions if c.name != "orientation")
+        for c in UniaxialCompression.conditions if c.name not in ("orientation", "tools"))  # grips glued to the ends
     # an axial pull barely bends the bonds: bond moment hardly shows, strength scatter does
     reveals = {"bonds": ("peak_force_N", "elastic_slope_N_mm", "force_displacement"),
                "bond_strength_scatter": ("peak_force_N", "strain_at_peak", "force_displacement")}
