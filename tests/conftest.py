@@ -143,10 +143,15 @@ def demcal(*args: str, env: dict | None = None, check: bool = False) -> subproce
     return result
 
 
-@pytest.fixture(scope="session", autouse=True)
-def solvers_installed():
-    """Fail (never skip) when a solver is missing: the install step is broken."""
+@pytest.fixture(scope="session")
+def _missing_solvers() -> list[str]:
     from demcal.solvers import SOLVERS
-    missing = [why for a in SOLVERS.values() if (why := a.unavailable())]
-    if missing:
-        pytest.fail("solvers missing (run `make test`, which installs them):\n" + "\n".join(missing))
+    return [why for a in SOLVERS.values() if (why := a.unavailable())]
+
+
+@pytest.fixture(autouse=True)
+def solvers_installed(request, _missing_solvers):
+    """A test that runs a solver fails (never skips) when one is missing: the install step is broken.
+    Tests without the `solver` mark run on a machine without the solvers."""
+    if request.node.get_closest_marker("solver") and _missing_solvers:
+        pytest.fail("solvers missing (run `make test`, which installs them):\n" + "\n".join(_missing_solvers))
