@@ -283,3 +283,21 @@ def test_parameter_uncertainty_and_identifiability_from_sensitivities():
     # two parameters that move the only observable the same way: neither is identified
     got = analyse(sens([[2.0, 1.0], [2.0, 1.0]]), {"a": 1.0, "b": 1.0})["parameters"]
     assert not got["a"]["identified"] and not got["b"]["identified"]
+
+
+def test_a_separating_test_that_gives_the_same_value_at_both_refits_is_said_not_to_separate_them():
+    from demcal.diagnosis.diagnose import _tie_text, separates
+    assert not separates(np.array([0.5, 0.5]), np.array([0.5, 0.5]))  # deterministic and equal
+    assert not separates(np.array([9.0, 11.0]), np.array([10.0, 10.5]))  # within seed scatter
+    assert separates(np.array([0.5, 0.5]), np.array([9.0, 9.0]))
+    assert separates(np.array([9.0, 9.2, 9.1]), np.array([12.0, 12.1, 11.9]))
+
+    def verdict(same: bool) -> str:
+        values = {"rolling_onset_angle_deg": {"rolling_resistance": 0.5, "cohesion": 0.5 if same else 9.0,
+                                              "unit": "deg", "separates": not same}}
+        return _tie_text({"verdict_template": "Cannot be told apart{separating}.", "indistinguishable": [
+            {"effects": ["rolling_resistance", "cohesion"], "separating_tests": ["inclined_plane (...)"],
+             "predicted_difference": {"values": values, "runs": 4}}]})
+
+    assert "would not separate them" in verdict(True)
+    assert "would not separate them" not in verdict(False) and "0.5 vs 9 deg" in verdict(False)

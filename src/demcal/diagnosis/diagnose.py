@@ -117,18 +117,32 @@ def _predicted_difference(evaluator: Evaluator, study: Study, point: dict[str, f
     g = GEOMETRIES[geometry]
     units = {o.name: o.unit for o in g.observables}
     observables = sorted(set(g.reveals.get(tie["effects"][0], ())) ^ set(g.reveals.get(tie["effects"][1], ())))
-    means = []
+    values = []
     for got in results:
         ok = [r.responses for r in got.get(test.name, []) if r.ok]
-        means.append({o: float(np.mean([v[o] for v in ok])) for o in observables
-                      if ok and all(isinstance(v.get(o), (int, float)) for v in ok)})
+        values.append({o: np.array([v[o] for v in ok], float) for o in observables
+                       if ok and all(isinstance(v.get(o), (int, float)) for v in ok)})
     failures = sorted({f"{r.failure.reason.name.lower()}: {r.failure.message}" for got in results for rs in got.values()
                        for r in rs if not r.ok})
+    a, b = tie["effects"]
+    shown = {}
+    for o in observables:
+        if o in values[0] and o in values[1]:
+            va, vb = values[0][o], values[1][o]
+            shown[o] = {a: float(np.mean(va)), b: float(np.mean(vb)), "unit": units[o],
+                        "separates": separates(va, vb)}
     tie["predicted_difference"] = {
         "test": geometry, "conditions": dict(g.tiny_conditions), "seeds": seeds, "failures": failures,
-        "values": {o: {tie["effects"][0]: means[0].get(o), tie["effects"][1]: means[1].get(o), "unit": units[o]}
-                   for o in observables if o in means[0] and o in means[1]},
-        "runs": distinct_runs(*results)}
+        "values": shown, "runs": distinct_runs(*results)}
+
+
+def separates(a: np.ndarray, b: np.ndarray) -> bool:
+    """Do two sets of replicate values of one observable differ beyond their seed scatter (3 standard
+    errors of the difference of the means), and by more than 1 % of their size? Equal deterministic
+    values do not: the test would not tell the two refitted points apart."""
+    diff = abs(float(np.mean(a)) - float(np.mean(b)))
+    se = math.sqrt((np.var(a, ddof=1) / len(a) if len(a) > 1 else 0.0) + (np.var(b, ddof=1) / len(b) if len(b) > 1 else 0.0))
+    return bool(diff > 3.0 * se and diff > 0.01 * max(abs(float(np.mean(a))), abs(float(np.mean(b))), 1e-12))
 
 
 def _chosen_candidates(study: Study, candidates: list[str] | None) -> tuple[list[str], dict[str, str]]:
@@ -418,9 +432,13 @@ def _tie_text(d: dict) -> str:
             parts.append(f"no test in the library is declared to separate {' and '.join(t['effects'])}")
             continue
         diff = t.get("predicted_difference", {})
+        values = diff.get("values", {})
         shown = "; ".join(f"{o} {v[t['effects'][0]]:.3g} vs {v[t['effects'][1]]:.3g} {v['unit']}"
-                          for o, v in diff.get("values", {}).items())
-        if shown:
+                          for o, v in values.items())
+        if shown and not any(v.get("separates", True) for v in values.values()):
+            shown = (f": at the two refitted points it gives {shown} (real runs, {diff['runs']}), no difference "
+                     "beyond its seed scatter: at these points it would not separate them either")
+        elif shown:
             shown = f": at the two refitted points it gives {shown} (real runs, {diff['runs']})"
         elif diff.get("failures"):
             shown = f" (its runs at the refitted points failed: {'; '.join(diff['failures'])})"
