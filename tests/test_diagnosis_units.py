@@ -301,3 +301,32 @@ def test_a_separating_test_that_gives_the_same_value_at_both_refits_is_said_not_
 
     assert "would not separate them" in verdict(True)
     assert "would not separate them" not in verdict(False) and "0.5 vs 9 deg" in verdict(False)
+
+
+def test_the_refit_trust_region_follows_the_real_runs():
+    from demcal.diagnosis.refit import TRUST_MAX, TRUST_MIN, TRUST_START, adapt_trust
+
+    def after(chi2: float, predicted: float, step: float, reference: float = 100.0, trust: float = TRUST_START):
+        h = Hypothesis("baseline", None, trust=trust)
+        ev = Evaluation(np.array([step]), np.zeros(0), np.array([math.sqrt(predicted)]))
+        ev.chi2 = chi2
+        adapt_trust(h, ev, reference, np.zeros(1))
+        return h.trust
+
+    assert after(335.0, 0.3, 0.3) == pytest.approx(TRUST_START / 2)  # a step that made it worse: halve
+    assert after(90.0, 10.0, 0.3) == pytest.approx(TRUST_START / 2)  # kept a ninth of the promise: halve
+    assert after(20.0, 10.0, 0.3) == pytest.approx(2 * TRUST_START)  # kept the promise at the edge: double
+    assert after(20.0, 10.0, 0.1) == pytest.approx(TRUST_START)  # kept it well inside: stay
+    assert after(50.0, 10.0, 0.3) == pytest.approx(TRUST_START)  # kept half of it: stay
+    assert after(20.0, 10.0, 0.6, trust=TRUST_MAX) == pytest.approx(TRUST_MAX)
+    assert after(math.inf, 10.0, 0.3, trust=TRUST_MIN) == pytest.approx(TRUST_MIN)  # a failed run
+
+
+def test_no_correction_while_the_calibrated_point_is_the_best_real_point():
+    r, jw, x0 = np.array([3.0]), np.array([[1.0]]), np.zeros(1)
+    h = Hypothesis("baseline", None)
+    worse = Evaluation(np.array([0.6]), np.zeros(0), np.array([3.6]))
+    worse.z, worse.chi2 = np.array([18.0]), 324.0  # the linear model promised 3.6 and the run gave 18
+    h.evaluations.append(worse)
+    assert correction(h, r, jw, np.ones(1), x0, start_chi2=9.0)(np.zeros(0)) == pytest.approx([0.0])
+    assert correction(h, r, jw, np.ones(1), x0)(np.zeros(0)) == pytest.approx([18.0 - 3.6])

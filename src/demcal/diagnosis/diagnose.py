@@ -40,7 +40,7 @@ from .compare import trend_groups
 from .elements import (Evaluator, calibrated_point, comparison_seeds, distinct_runs, element_means, elements,
                        failures_of, values_by_element, write_result)
 from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import (EXTRA_ROUNDS, ROUNDS, TRUST, Hypothesis, chi2_noise_sd, correction, propose, score,
+from .refit import (EXTRA_ROUNDS, ROUNDS, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score,
                     unfinished)
 from .sensitivity import calibrated_unknown, measure
 
@@ -211,23 +211,27 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
     EXTRA_ROUNDS more for each hypothesis whose surrogate, corrected at its real points, still predicts
     a chi2 lower than that point's by more than noise (a steep response overshot, a step cut by the trust
     region): the same rule for the baseline and every candidate, so no hypothesis is judged on a refit
-    that had not finished."""
+    that had not finished. Each hypothesis's trust region follows its own real runs (`adapt_trust`);
+    its steps start from its best real point once that beats the calibrated point, else from the
+    calibrated point."""
     r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
     x0 = np.array([u.x0 for u in calibrated])
     lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
     measured = np.array([e.measured for e in items])
     required = np.isfinite(r)
     tau = _tau(sens)
+    chi2_start = float(np.sum(r[required] ** 2))  # the calibrated point: where every refit starts
     for k in range(ROUNDS + EXTRA_ROUNDS):
-        active, proposals, points = [], [], []
+        active, proposals, points, centres = [], [], [], []
         for h in hypotheses:
-            centre = h.best.coded if h.best is not None else x0
-            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, correction(h, r, jw, sigma, x0), centre,
-                         TRUST[min(k, len(TRUST) - 1)])
+            centre = h.best.coded if h.best is not None and h.best.chi2 < chi2_start else x0
+            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, correction(h, r, jw, sigma, x0, chi2_start), centre,
+                         h.trust)
             if k >= ROUNDS and not unfinished(h.best, ev, tau):
                 continue
             active.append(h)
             proposals.append(ev)
+            centres.append(centre)
             values = {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, ev.coded)}}
             variant = study
             if h.probe is not None:
@@ -239,11 +243,13 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
         label = f"diagnose: refit round {k + 1} of {ROUNDS}" if k < ROUNDS else \
             f"diagnose: refit round {k + 1} ({', '.join(h.name for h in active)}: not finished)"
         results = evaluator.run(points, seeds, label=label)
-        for h, ev, runs in zip(active, proposals, results):
+        for h, ev, runs, centre in zip(active, proposals, results, centres):
+            reference = min(chi2_start, h.best.chi2) if h.best is not None else chi2_start
             score(ev, element_means(values_by_element(runs, items), items), measured, sigma, required)
             ev.failures = failures_of(runs)
             h.evaluations.append(ev)
             h.runs += distinct_runs(runs)
+            adapt_trust(h, ev, reference, centre)
 
 
 def _tau(sens) -> np.ndarray:

@@ -3,7 +3,8 @@ reach when its parameters are fitted again together.
 
 Each hypothesis (the baseline: the calibrated parameters alone; a candidate: those plus the magnitude
 of each of the effect's parameters) gets the same budget of ROUNDS real evaluations. A round proposes a
-point from a surrogate and runs it on every test with fresh seeds (never the calibration's or the
+point from a surrogate, inside a trust region around the best point so far whose radius follows the
+real runs (`adapt_trust`), and runs it on every test with fresh seeds (never the calibration's or the
 comparison's):
 
     z(dx, a) = r + J dx + sum_k G_k(a_k) / sigma + delta(a)
@@ -15,8 +16,7 @@ not a tangent), delta what the surrogate missed at the real points so far (0 in 
 an effect of one parameter delta is interpolated over the magnitude through every real point and the
 calibrated point, so an overshoot at a large magnitude bends the curve there while a smaller magnitude
 keeps what it measured; otherwise it is the gap at the best real point. The magnitudes are searched on
-a grid, the calibrated parameters by bounded linear least squares inside a trust region around the
-best point so far. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
+a grid, the calibrated parameters by bounded linear least squares inside the trust region. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
 
 A hypothesis whose next proposal still predicts a chi2 lower than its best measured one by more than
 noise gets up to EXTRA_ROUNDS more (`unfinished`): the same rule for the baseline and every candidate.
@@ -34,8 +34,8 @@ from scipy.stats import chi2 as chi2_dist
 from .probes import Probe
 
 ROUNDS = 2
-EXTRA_ROUNDS = 1  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
-TRUST = (0.6, 0.3)  # coded units of the calibration ranges, per round (the last for every later one)
+EXTRA_ROUNDS = 4  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
+TRUST_START, TRUST_MAX, TRUST_MIN = 0.3, 0.6, 0.02  # coded units of the calibration ranges
 GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
 
 
@@ -62,6 +62,7 @@ class Hypothesis:
     probe: Probe | None
     evaluations: list[Evaluation] = field(default_factory=list)
     runs: int = 0  # distinct solver runs of its refit rounds
+    trust: float = TRUST_START  # the trust region's radius for its next proposal (`adapt_trust`)
 
     @property
     def best(self) -> Evaluation | None:
@@ -123,15 +124,19 @@ def surrogate_z(r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray
     return r + (jw @ (coded - x0) if jw.shape[1] else 0.0) + _shift(probe, a, len(r)) / sigma
 
 
-def correction(h: Hypothesis, r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray):
-    """delta(a): what the surrogate missed at the hypothesis's real points (see the module's text)."""
+def correction(h: Hypothesis, r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, x0: np.ndarray,
+               start_chi2: float = math.inf):
+    """delta(a): what the surrogate missed at the hypothesis's real points (see the module's text). With
+    several effect parameters (or none) it is the gap at the best real point, and none while no real
+    point beats the calibrated one (start_chi2), where the surrogate is exact."""
     done = [e for e in h.evaluations if e.z.size and math.isfinite(e.chi2)]
     if not done:
         return lambda a: np.zeros(len(r))
     gaps = [e.z - surrogate_z(r, jw, sigma, x0, h.probe, e.coded, e.magnitude) for e in done]
     gaps = [np.where(np.isfinite(g), g, 0.0) for g in gaps]
     if h.probe is None or len(h.probe.parameters) != 1:
-        best = gaps[min(range(len(done)), key=lambda i: done[i].chi2)]
+        i = min(range(len(done)), key=lambda i: done[i].chi2)
+        best = gaps[i] if done[i].chi2 < start_chi2 else np.zeros(len(r))
         return lambda a: best
     by_magnitude: dict[float, list[np.ndarray]] = {0.0: [np.zeros(len(r))]}  # exact at the calibrated point
     for e, g in zip(done, gaps):
@@ -139,6 +144,22 @@ def correction(h: Hypothesis, r: np.ndarray, jw: np.ndarray, sigma: np.ndarray, 
     mags = np.array(sorted(by_magnitude))
     table = np.array([np.mean(by_magnitude[m], axis=0) for m in mags])
     return lambda a: np.array([np.interp(float(a[0]), mags, table[:, i]) for i in range(len(r))])
+
+
+def adapt_trust(h: Hypothesis, evaluation: Evaluation, reference_chi2: float, centre: np.ndarray) -> None:
+    """A trust region that follows the real runs (as in any trust-region least squares): halve it when
+    the step did not lower the best measured chi2, or lowered it by less than a quarter of what the
+    surrogate promised; double it (up to TRUST_MAX) when the step reached the region's edge and kept
+    three quarters of the promise. A strongly non-linear response (bonds breaking, a heap's threshold)
+    so gets small steps, a linear one long ones, and no hypothesis is judged on a step the surrogate
+    could not be trusted to take."""
+    actual = reference_chi2 - evaluation.chi2
+    promised = reference_chi2 - evaluation.predicted_chi2
+    if not math.isfinite(actual) or actual <= 0 or (promised > 0 and actual < 0.25 * promised):
+        h.trust = max(TRUST_MIN, 0.5 * h.trust)
+    elif promised > 0 and actual >= 0.75 * promised and np.max(np.abs(evaluation.coded - centre), initial=0.0) \
+            >= 0.99 * h.trust:
+        h.trust = min(TRUST_MAX, 2.0 * h.trust)
 
 
 def score(evaluation: Evaluation, means: np.ndarray, measured: np.ndarray, sigma: np.ndarray,
