@@ -16,7 +16,8 @@ not a tangent), delta what the surrogate missed at the real points so far (0 in 
 an effect of one parameter delta is interpolated over the magnitude through every real point and the
 calibrated point, so an overshoot at a large magnitude bends the curve there while a smaller magnitude
 keeps what it measured; otherwise it is the gap at the best real point. The magnitudes are searched on
-a grid, the calibrated parameters by bounded linear least squares inside the trust region. The reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
+a grid, the calibrated parameters by bounded linear least squares inside the trust region. The
+reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
 
 A hypothesis whose next proposal still predicts a chi2 lower than its best measured one by more than
 noise gets up to EXTRA_ROUNDS more (`unfinished`): the same rule for the baseline and every candidate.
