@@ -618,6 +618,27 @@ def test_yade_rigid_tools_carry_the_load_and_free_the_beam(bending_study):
     assert rigid.responses["bonds_broken_fraction"] > 0  # loaded to failure, not pushed through air
 
 
+def test_yade_jittered_beam_keeps_every_bond_and_replicates_differ(bending_study):
+    """The default beam is a hexagonal packing whose grains are shifted and resized a little per seed: every
+    lattice bond must still form (the jitter stays inside the bond range), two seeds must give different
+    beams (a perfect lattice gives every seed the same curve), and the beam must still carry the load on
+    both kinds of tools."""
+    import json
+    lattice = run(bending_study, "bending", conditions={"packing_jitter": 0.0})
+    one, two = run(bending_study, "bending", seed=1), run(bending_study, "bending", seed=2)
+    rigid = run(bending_study, "bending", seed=1, conditions={"tools": "rigid"})
+    assert all(r.ok for r in (lattice, one, two, rigid)), [r.failure for r in (lattice, one, two, rigid)]
+    bonds = [json.loads((r.run_dir / "output.json").read_text())["bonds_initial"] for r in (lattice, one, rigid)]
+    peaks = [r.responses["peak_force_N"] for r in (lattice, one, two, rigid)]
+    print(f"bonds lattice/jittered/rigid {bonds}; peaks lattice {peaks[0]:.5g}, seeds 1 and 2 {peaks[1]:.5g} "
+          f"{peaks[2]:.5g}, rigid {peaks[3]:.5g} N")
+    assert bonds[0] == bonds[1] == bonds[2] > 0
+    assert peaks[1] != peaks[2]
+    assert 0.5 * peaks[0] < peaks[1] < 2.0 * peaks[0] and peaks[3] > 0.25 * peaks[1]
+    assert 0.9 <= rigid.responses["quasi_static_ratio"] <= 1.12
+    assert one.responses["bonds_broken_fraction"] > 0 and rigid.responses["bonds_broken_fraction"] > 0
+
+
 def test_yade_rigid_platens_compress_the_specimen(tmp_path):
     folder = _compression_study(tmp_path, "axial")
     rigid = run(folder, "compression", conditions={"tools": "rigid", "max_strain": 0.1, "plate_speed_m_s": 0.002})

@@ -50,9 +50,17 @@ MAX_DEFLECTION = 0.001
 STOP_FRACTION = 0.3
 
 shape = pack.inAlignedBox((-LENGTH / 2, -WIDTH / 2, 0.0), (LENGTH / 2, WIDTH / 2, HEIGHT))
-spheres = pack.regularHexa(shape, radius=RADIUS, gap=0.0, material="particles")
-ids = O.bodies.append(spheres)
-pos = {i: O.bodies[i].state.pos for i in ids}
+import random
+lattice = pack.regularHexa(shape, radius=RADIUS, gap=0.0, material="particles")
+JITTER = 0.02
+_rng = random.Random(1)
+ids = []
+pos = {}
+for _s in lattice:
+    _c = _s.state.pos + Vector3(*(_rng.uniform(-1.0, 1.0) * JITTER * RADIUS for _ in range(3)))
+    _r = RADIUS * (1.0 + _rng.uniform(-1.0, 1.0) * JITTER)
+    ids.append(O.bodies.append(utils.sphere(_c, _r, material="particles")))
+    pos[ids[-1]] = _s.state.pos  # the lattice site: the tools are chosen on the lattice
 z_low = min(p[2] for p in pos.values())
 z_high = max(p[2] for p in pos.values())
 tol = 1e-3 * RADIUS
@@ -62,10 +70,6 @@ supports = [[i for i in ids if abs(pos[i][2] - z_low) < tol and abs(pos[i][0] - 
 punch = [i for i in ids if abs(pos[i][2] - z_high) < tol and abs(pos[i][0]) <= PUNCH_HALF_WIDTH]
 if not all(supports) or not punch:
     raise SystemExit("no particles under a support or the punch: span or beam size does not fit the packing")
-for i in supports[0] + supports[1]:
-    O.bodies[i].state.blockedDOFs = "z"
-for i in punch:
-    O.bodies[i].state.blockedDOFs = "z"
 
 curve = {"displacement_m": [], "punch_force_N": [], "support_force_N": []}
 
@@ -96,12 +100,15 @@ O.engines = [
     PyRunner(command="record()", iterPeriod=10**9, label="recorder"),
 ]
 O.dt = 0.5 * utils.PWaveTimeStep()
-# bonds form between touching neighbours in the first step (hexagonal packing: no gaps, stress-free)
+# bonds form between neighbours within 1.05 radii sums in the first step, each stress-free
+for i in ids:
+    O.bodies[i].state.blockedDOFs = "xyzXYZ"
 O.step()
 aabb.aabbEnlargeFactor = 1.0
 detect.interactionDetectionFactor = 1.0
-
-
+for _i in O.interactions:
+    if _i.isReal and hasattr(_i.phys, "unp"):
+        _i.phys.unp = _i.geom.penetrationDepth  # start every bond stress-free
 # bonds: EDEM BondingV2 -> YADE CohFrictPhys (A = pi R_b^2 = 7.853981633974482e-07 m^2)
 for _i in O.interactions:
     if _i.isReal and getattr(_i.phys, "cohesionBroken", True) is False:
@@ -115,6 +122,10 @@ O.dt = min(O.dt, 0.5 * math.sqrt(_lightest / max(471238.89803846896, 196349.5408
 
 
 
+for i in ids:
+    O.bodies[i].state.blockedDOFs = ""
+for i in supports[0] + supports[1] + punch:
+    O.bodies[i].state.blockedDOFs = "z"
 
 bonds_initial = intact_bonds()
 _bonds_at_start = bonded_pairs()

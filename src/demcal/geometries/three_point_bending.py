@@ -35,6 +35,9 @@ class ThreePointBending(Geometry):
         tools_condition("supports and the punch"),
         Condition("cross_section", "", "rectangular", "rectangular strip (the shell paper) or round beam (a branch, "
                   "diameter = beam_height_mm)", choices=("rectangular", "round")),
+        Condition("packing_jitter", "1", 0.02, "each grain of the hexagonal packing shifted and resized by up to this "
+                  "fraction of its radius (seeded: replicates differ, cracks need not follow lattice planes; 0 = a "
+                  "perfect lattice)", 0.0, 0.02),
         Condition("beam_length_mm", "mm", 60.0, "beam length (along x)", 1.0, 2000.0),
         Condition("beam_width_mm", "mm", 6.0, "beam width (along y)", 0.5, 500.0),
         Condition("beam_height_mm", "mm", 3.0, "beam thickness in the loading direction (z)", 0.5, 500.0),
