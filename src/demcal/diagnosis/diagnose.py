@@ -47,6 +47,10 @@ from .sensitivity import calibrated_unknown, measure
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
 WITHIN_NOISE_Z = 3.0
+# the misfit is beyond noise when chi2 exceeds this quantile of chi-square (dof = elements - parameters): a
+# 95 % point alone calls one correct model in twenty incomplete, before the laboratory's model-form
+# differences (its tools, its packing, its post-processing) add their share
+WITHIN_NOISE_QUANTILE = 0.99
 TIE_Z = 3.0  # two candidates tie when their chi2 differ by less than this many noise sd (or chi2(1) 95 %)
 
 
@@ -309,7 +313,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
                      "noise_threshold": converge_threshold,
                      "converged": bool(chi2_now - chi2_0 <= converge_threshold)})
     dof = max(1, n - p)
-    within_noise = bool(chi2_0 <= chi2_dist.ppf(0.95, dof) and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
+    within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof) and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
     failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
     groups = trend_groups(study, items)
     ranked = []
@@ -331,7 +335,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
         # alone (the seed-noise bar asks whether anything is missing, not which)
         plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
         left = zc[np.isfinite(zc)]
-        within_after = bool(row["chi2_after"] <= chi2_dist.ppf(0.95, max(1, n - p - k))
+        within_after = bool(row["chi2_after"] <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, max(1, n - p - k))
                             and np.all(np.abs(left) <= WITHIN_NOISE_Z))
         row.update({
             "effect": h.name, "physics": EFFECTS[h.name].physics,
