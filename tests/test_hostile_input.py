@@ -9,10 +9,9 @@ import stat
 from pathlib import Path
 
 import pytest
-
-from demcal.fileio import UnsafeOutput, atomic_write, output_folder
-
 from conftest import BENDING_STUDY, REPO, REPOSE_STUDY, demcal, write_study
+
+from demcal.core.fileio import UnsafeOutput, atomic_write, output_folder
 
 
 def one_line_errors(stderr: str) -> list[str]:

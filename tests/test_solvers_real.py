@@ -9,12 +9,11 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import demcal
 
-from demcal.runs.failures import Reason
+from demcal.core.failures import Reason
 from demcal.runs.runner import execute
 from demcal.study import load
-
-from conftest import demcal
 
 pytestmark = pytest.mark.solver
 
@@ -196,6 +195,7 @@ INCLINE = DROP.replace('name = "drop"\ngeometry = "drop_test"', 'name = "incline
 @pytest.mark.parametrize("friction,rolling", [(0.3, 0.1), (0.5, 0.3)])
 def test_liggghts_inclined_plane_onsets_match_atan(tmp_path, friction, rolling):
     import math
+
     from conftest import write_study
     folder = write_study(tmp_path / "incline", INCLINE)
     result = run(folder, "incline", {"friction_pw": friction, "rolling_friction_pw": rolling})
@@ -221,6 +221,7 @@ def test_cache_hit_re_extracts_responses(tmp_path):
 
 def test_yade_bonds_carry_the_mapped_edem_values(bending_study):
     import math
+
     from demcal import bonds
     result = run(bending_study, "bending")
     assert result.ok, result.failure
@@ -380,6 +381,7 @@ def test_yade_triaxial_peak_rises_with_confinement_and_cement(tmp_path):
 
 def test_liggghts_size_distribution_puts_several_sizes_in_the_heap(repose_study, tmp_path):
     from conftest import REPOSE_STUDY, write_study
+
     from demcal.responses.heap import read_dump
     folder = write_study(tmp_path / "sizes", REPOSE_STUDY.replace(
         'effects = ["rolling_resistance"]', 'effects = ["rolling_resistance", "size_distribution"]'))
@@ -555,6 +557,7 @@ def test_sigterm_stops_the_solver_and_keeps_completed_runs(repose_study):
 
 def test_batch_runs_a_table_and_reruns_from_cache(tmp_path):
     import csv
+
     from conftest import write_study
     folder = write_study(tmp_path / "drop", DROP)
     table = tmp_path / "points.csv"

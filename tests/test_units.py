@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from demcal.core.result import RunResult
+from demcal.core.spec import RunSpec, run_key
 from demcal.geometries.common import liggghts_seeds, rayleigh_time_s
 from demcal.responses import curves, heap
-from demcal.runs.spec import RunSpec, run_key
-from demcal.runs.store import CorruptRun, RunResult, Store
+from demcal.runs.store import CorruptRun, Store
 from demcal.study import load
 
 

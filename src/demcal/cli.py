@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .fileio import UnsafeOutput, atomic_write, output_folder
+from .core.fileio import UnsafeOutput, atomic_write, output_folder
 from .errors import DemcalError, Problem, StudyInvalid, printable
 from .numbers import NotANumber, parse_number
 
@@ -104,10 +104,10 @@ def cmd_render(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from .core.curve import Curve
+    from .core.result import responses_to_json
     from .geometries import GEOMETRIES
-    from .responses.curves import Curve
     from .runs.executors import Job, run_job
-    from .runs.store import responses_to_json
     from .study import load
     _say_overrides(args)
     study = load(args.study)
@@ -465,6 +465,7 @@ def cmd_show(args) -> int:
 def cmd_batch(args) -> int:
     """Every row of a parameter table x tests x replicate seeds; a tidy results table."""
     import csv
+
     from .errors import did_you_mean
     from .runs.batch import run_many
     from .study import load
@@ -522,8 +523,8 @@ def cmd_batch(args) -> int:
     atomic_write(out, text.getvalue())
     written = [out]
     try:  # Parquet too, when pyarrow is installed
-        import pyarrow  # noqa: F401
         import pandas as pd
+        import pyarrow  # noqa: F401
         parquet = io.BytesIO()
         pd.DataFrame(records).to_parquet(parquet, index=False)
         atomic_write(out.with_suffix(".parquet"), parquet.getvalue())
@@ -575,6 +576,7 @@ def cmd_doe_design(args) -> int:
 
 def cmd_doe_analyze(args) -> int:
     import pandas as pd
+
     from .calibrate.anova import ModelError, analyze, reduce
     try:
         data = pd.read_csv(_regular_file(args.table, "TABLE"), comment="#")
@@ -807,6 +809,7 @@ def _terminate(signum, frame):  # SIGTERM (a kill, a batch system) behaves like 
 
 def main(argv: list[str] | None = None) -> int:
     import signal
+
     from .runs import batch, executors
     from .runs.batch import TooManyFailures
     args = build_parser().parse_args(argv)

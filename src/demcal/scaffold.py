@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .fileio import atomic_write, output_folder
+from .core.fileio import atomic_write, output_folder
 from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES
 from .model import CONTACT_LAWS, Model

@@ -15,15 +15,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import templating
+from .core.spec import RunSpec
 from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES, ResponseError
 from .model import CONTACT_LAWS, EFFECTS, Model
 from .numbers import NotANumber
 from .params import ParameterDef
-from .runs.spec import RunSpec
 from .runs.store import Store
 from .solvers import SOLVERS
-from . import templating
 
 STUDY_FILE = "study.toml"
 TOP_LEVEL = ("study", "material", "wall", "model", "parameters", "tests", "calibration")

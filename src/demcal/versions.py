@@ -23,10 +23,10 @@ from pathlib import Path
 
 import tomlkit
 
+from .core.fileio import atomic_write, output_folder
 from .errors import Problem, StudyInvalid, did_you_mean
 from .model import EFFECTS
 from .params import PARAMETERS
-from .fileio import atomic_write, output_folder
 from .study import STUDY_FILE, Study, load
 
 VERSIONS = "versions"

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..fileio import output_folder
+from ..core.fileio import output_folder
 from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements
 from ..diagnosis.sensitivity import calibrated_unknown, linear_fit, measure
 from .method import CalibrationMethod

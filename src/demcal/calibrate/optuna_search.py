@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..fileio import output_folder
+from ..core.fileio import output_folder
 from ..diagnosis.elements import Evaluator, comparison_seeds
 from ..errors import Problem, StudyInvalid
 from ..study import CurveMeasurement, ScalarMeasurement

@@ -24,8 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..fileio import output_folder
-from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements, values_by_element
+from ..core.fileio import output_folder
+from ..diagnosis.elements import (
+    Element,
+    Evaluator,
+    comparison_seeds,
+    elements,
+    values_by_element,
+)
 from ..errors import Problem, StudyInvalid
 from . import designs
 from .method import CalibrationMethod
@@ -42,11 +48,11 @@ def hidden_size_candidates(n_inputs: int, n_outputs: int) -> list[int]:
 
 def fit_network(X: np.ndarray, Y: np.ndarray, seed: int = 0) -> dict:
     """Choose the hidden size by cross-validation, fit on 70 %, report R on train and test."""
+    from sklearn.compose import TransformedTargetRegressor
+    from sklearn.exceptions import ConvergenceWarning, DataConversionWarning
     from sklearn.model_selection import KFold, cross_val_score, train_test_split
     from sklearn.neural_network import MLPRegressor
     from sklearn.pipeline import make_pipeline
-    from sklearn.compose import TransformedTargetRegressor
-    from sklearn.exceptions import ConvergenceWarning, DataConversionWarning
     from sklearn.preprocessing import StandardScaler
 
     def network(h: int, start: int):
@@ -133,7 +139,8 @@ class SurrogateCalibration(CalibrationMethod):
     def _from_store(self) -> np.ndarray:
         """Every completed run of the current model in the store, for the targets' tests (their points)."""
         import json
-        from ..runs.spec import RunSpec
+
+        from ..core.spec import RunSpec
         rows = []
         base = self.study.start_values()
         for path in sorted(self.study.store.root.glob("*/result.json")):

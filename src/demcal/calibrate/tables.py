@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..fileio import atomic_write
+from ..core.fileio import atomic_write
 
 
 def markdown(frame: pd.DataFrame, digits: int = 6) -> str:

@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
+from ..core.fileio import atomic_write, output_folder
 from ..diagnosis.elements import Evaluator, calibrated_point, comparison_seeds, elements
 from ..diagnosis.sensitivity import Sensitivity, calibrated_unknown, measure
 from ..errors import Problem, StudyInvalid
-from ..fileio import atomic_write, output_folder
 from ..study import Study
 from .tables import write_json
 

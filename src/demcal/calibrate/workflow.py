@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..fileio import atomic_write, output_folder
+from ..core.fileio import atomic_write, output_folder
 from ..diagnosis.elements import comparison_seeds
 from ..runs.batch import check_failure_limit, run_many
 from ..study import Study

@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.curve import Curve
+from ..core.result import RunResult
 from ..geometries import GEOMETRIES
-from ..responses.curves import Curve, regions
+from ..responses.curves import regions
 from ..runs.batch import check_failure_limit, run_many
-from ..runs.store import RunResult
 from ..study import CurveMeasurement, ScalarMeasurement, Study
 
 COMPARE_SEED_BASE = 1000  # the seeds of verification, comparison and diagnosis: 1001, 1002, ...
@@ -167,7 +168,7 @@ def calibrated_point(study: Study) -> tuple[dict[str, float], str]:
 def write_result(study: Study, name: str, data: dict, markdown_text: str) -> None:
     """STUDY/diagnosis/<name>.json and .md (of this version: an archived one writes into its folder)."""
     from ..calibrate.tables import write_json
-    from ..fileio import atomic_write, output_folder
+    from ..core.fileio import atomic_write, output_folder
     out = output_folder(study.outputs, "diagnosis")
     write_json(out, name, data)
     atomic_write(out / f"{name}.md", markdown_text)

@@ -14,10 +14,17 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.curve import Curve
 from ..responses import heap
-from ..responses.curves import Curve
 from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
-from .common import cylinder_stl, frustum_stl, liggghts_seeds, rayleigh_time_s, rectangle_stl, sieve_classes
+from .common import (
+    cylinder_stl,
+    frustum_stl,
+    liggghts_seeds,
+    rayleigh_time_s,
+    rectangle_stl,
+    sieve_classes,
+)
 
 FILL_SOLID_FRACTION = 0.20  # loose packing assumed when sizing the insertion region
 SIZE_CLASSES = 5  # the size_distribution effect's uniform spread, discretised

@@ -12,7 +12,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ..responses.curves import Curve
+from ..core.curve import Curve
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.curve import Curve
 from ..responses import curves
-from ..responses.curves import Curve
 from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
 from .common import bond_contacts_condition, tools_condition
 

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
+from ..core.curve import Curve
 from ..responses import curves
-from ..responses.curves import Curve
 from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
 from .three_point_bending import quasi_static_warning
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..calibrate.tables import markdown
-from ..fileio import atomic_write, output_folder
+from ..core.fileio import atomic_write, output_folder
 from ..study import Study
 from ..versions import ladder_row
 from . import figures as fg

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..core.result import RunResult
 from ..diagnosis.compare import current_comparison
 from ..diagnosis.elements import Evaluator
-from ..runs.store import RunResult
 from ..study import Study
 from ..versions import current_version, load_version
 

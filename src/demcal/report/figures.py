@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from ..fileio import atomic_write
+from ..core.fileio import atomic_write
 from ..study import CurveMeasurement  # noqa: E402
 from .collect import StudyRecord  # noqa: E402
 
@@ -292,6 +292,7 @@ def _optuna_trials(record: StudyRecord):
     if record.method != "optuna":
         return None, None
     import optuna
+
     from ..calibrate.optuna_search import open_storage, optuna_study_name, storage_url
     url = storage_url(record.study)
     for prefix in ("sqlite:///", "journal:"):  # not calibrated yet: do not create an empty storage

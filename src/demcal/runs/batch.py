@@ -7,10 +7,11 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from ..core.result import RunResult
+from ..core.spec import RunSpec
 from ..errors import DemcalError
 from .executors import CHOICE, Job
-from .spec import RunSpec
-from .store import RunResult, Store
+from .store import Store
 
 VERBOSE = {"on": False}  # `demcal --verbose`
 

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+from ..core.result import RunResult
+from ..core.spec import RunSpec
 from ..errors import DemcalError
 from .handlers import HANDLERS, MAX_CORRECTIONS
 from .runner import execute, kill_all_running
-from .spec import RunSpec
-from .store import RunResult, Store
-
+from .store import Store
 
 CONNECT_TIMEOUT_S = 10
 

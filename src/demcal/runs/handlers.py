@@ -14,10 +14,10 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
+from ..core.failures import Reason
+from ..core.result import RunResult
+from ..core.spec import RunSpec
 from ..geometries import GEOMETRIES
-from .failures import Reason
-from .spec import RunSpec
-from .store import RunResult
 
 MAX_CORRECTIONS = 3  # per requested run, over all handlers
 

@@ -8,7 +8,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .store import CorruptRun, RunResult, Store
+from ..core.result import RunResult
+from .store import CorruptRun, Store
 
 KEY = re.compile(r"^[0-9a-f]{24}$")
 

@@ -17,15 +17,16 @@ from pathlib import Path
 
 import jinja2
 
+from .. import templating
+from ..core.curve import Curve
+from ..core.failures import Failure, Reason
+from ..core.result import RunResult
+from ..core.spec import RunSpec, run_key
 from ..geometries import GEOMETRIES, ResponseError
 from ..numbers import NotANumber
-from ..responses.curves import Curve
 from ..solvers import SOLVERS
 from ..solvers.base import tail
-from .. import templating
-from .failures import Failure, Reason
-from .spec import RunSpec, run_key
-from .store import CorruptRun, RunResult, Store
+from .store import CorruptRun, Store
 
 STDOUT, STDERR = "stdout.txt", "stderr.txt"
 INCOMPLETE = "INCOMPLETE"

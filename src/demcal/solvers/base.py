@@ -16,10 +16,10 @@ from typing import Any
 
 import jinja2
 
+from ..core.failures import Failure
+from ..core.spec import RunSpec
 from ..geometries.base import Geometry
 from ..model import Model
-from ..runs.failures import Failure
-from ..runs.spec import RunSpec
 
 
 def tail(path: Path, lines: int = 20) -> str:

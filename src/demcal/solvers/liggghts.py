@@ -6,16 +6,15 @@ lost (SOLVERS.md).
 """
 from __future__ import annotations
 
-import os
-
 import functools
+import os
 import re
 import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
 
-from ..runs.failures import Failure, Reason
+from ..core.failures import Failure, Reason
 from .base import SolverAdapter, register, tail
 from .profile import LiggghtsProfile, solver_threads
 

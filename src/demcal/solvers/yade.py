@@ -16,7 +16,7 @@ from typing import Any
 
 from ..bonds import disk_area_m2, weibull_for_cov, yade_bond_from_params
 from ..cohesion import typical_overlap_m
-from ..runs.failures import Failure, Reason
+from ..core.failures import Failure, Reason
 from .base import SolverAdapter, register, tail
 from .profile import YadeProfile
 
