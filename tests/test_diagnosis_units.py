@@ -7,18 +7,17 @@ import math
 
 import numpy as np
 import pytest
+from conftest import REPO, demcal, write_study
 
 from demcal.diagnosis.compare import _trends, element_row, weighted_error
 from demcal.diagnosis.diagnose import analyse, candidate_effects, separating_geometries
 from demcal.diagnosis.probes import MAGNITUDES, Probe
 from demcal.diagnosis.refit import Evaluation, Hypothesis, correction, propose, unfinished, usable_magnitudes
-from demcal.diagnosis.elements import Element, elements
-from demcal.diagnosis.sensitivity import Sensitivity, Unknown, linear_fit
+from demcal.evaluation.elements import Element, elements
+from demcal.evaluation.sensitivity import Sensitivity, Unknown, linear_fit
 from demcal.responses.curves import regions
 from demcal.study import load
 from demcal.versions import add_effect, archived
-
-from conftest import REPO, demcal, write_study
 
 DEMO = (REPO / "studies" / "diagnosis-demo" / "study.toml").read_text()
 
@@ -267,8 +266,8 @@ def test_study_file_checks_for_the_new_fields(tmp_path):
 
 
 def test_parameter_uncertainty_and_identifiability_from_sensitivities():
-    from demcal.calibrate.designs import Factor
     from demcal.calibrate.uncertainty import analyse
+    from demcal.evaluation.factors import Factor
 
     def sens(columns):
         items = [Element("t", f"o{i}", 0.0, 1.0, "1") for i in range(len(columns[0]))]

@@ -10,10 +10,9 @@ import time
 
 import numpy as np
 import pytest
-
-from demcal.calibrate import objectives
-
 from conftest import DROP_STUDY, demcal, write_study
+
+from demcal.evaluation import objectives
 
 HIDDEN_RESTITUTION_PW = 0.62  # made 0.6148 on this drop test (test_calibrate_real uses the same study)
 
@@ -163,6 +162,7 @@ def test_surrogate_recovers_a_known_smooth_functions_optimum():
     """Train on 40 Latin-hypercube samples of a smooth two-output function; the search over the
     network must find the input that produces the target outputs (known: x* = (0.3, -0.5))."""
     from scipy.stats import qmc
+
     from demcal.calibrate.surrogate import fit_network, search
 
     def f(x):
@@ -192,6 +192,7 @@ def test_a_sampler_whose_package_is_missing_is_refused_before_any_run(monkeypatc
     """Optuna imports torch (gp) and cmaes only when it first samples, i.e. after solver runs would have
     started: demcal checks for them when it makes the sampler, before any trial."""
     import importlib.util
+
     from demcal.calibrate import optuna_search
     from demcal.errors import StudyInvalid
     real = importlib.util.find_spec
@@ -214,6 +215,7 @@ def test_surrogate_store_design_takes_only_runs_of_this_model_and_test(tmp_path)
     """design = "store" trains on stored runs whose whole specification is this study's at some factor
     values: runs with other fixed parameters, another test or outside the ranges are left out."""
     import json
+
     from demcal.calibrate.surrogate import SurrogateCalibration
     from demcal.study import load
     folder = write_study(tmp_path / "drop", SURROGATE_DROP.replace("samples = 16", 'design = "store"'))

@@ -539,7 +539,7 @@ def cmd_batch(args) -> int:
 
 def _factor_specs(text: str):
     """"name:low:high[:log],..." -> Factors."""
-    from .calibrate.designs import DesignError, Factor
+    from .evaluation.factors import DesignError, Factor
     factors = []
     for item in text.split(","):
         parts = item.strip().split(":")

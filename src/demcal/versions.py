@@ -195,7 +195,7 @@ def ladder(folder: Path, replicates: int = 3, workers: int | None = None, quiet:
     without a comparison, or whose comparison's runs changed, is compared now (from the store where
     its runs exist)."""
     from .diagnosis.compare import current_comparison
-    from .diagnosis.elements import Evaluator
+    from .evaluation.evaluator import Evaluator
     evaluator = Evaluator(workers, quiet)
     rows = []
     for version in range(1, current_version(folder) + 1):

@@ -26,10 +26,12 @@ import numpy as np
 import pandas as pd
 
 from ..core.fileio import output_folder
-from ..diagnosis.elements import Element, Evaluator, comparison_seeds, elements
-from ..diagnosis.sensitivity import calibrated_unknown, linear_fit, measure
+from ..core.tables import write_json, write_table
+from ..evaluation.elements import Element, elements
+from ..evaluation.evaluator import Evaluator
+from ..evaluation.seeds import comparison_seeds
+from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure
 from .method import CalibrationMethod
-from .tables import write_json, write_table
 
 MIN_TRUST = 0.02
 

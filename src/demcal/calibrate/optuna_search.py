@@ -8,7 +8,7 @@ by default SQLite in STUDY/calibration/optuna.db (readable by optuna-dashboard),
 calibration resumes from it: trials left RUNNING by the killed process are marked FAIL ("interrupted")
 and their parameters enqueued again, so their runs come back from the store.
 
-Objective: see objectives.py. Stops when every target is within `tolerance_z` measurement stds, when
+Objective: see evaluation/objectives.py. Stops when every target is within `tolerance_z` measurement stds, when
 `max_runs` solver runs are spent, after `patience` trials without improvement (0 = off), or after
 `trials` trials; the summary says which. The best trial is verified with new seeds.
 """
@@ -22,12 +22,13 @@ import numpy as np
 import pandas as pd
 
 from ..core.fileio import output_folder
-from ..diagnosis.elements import Evaluator, comparison_seeds
+from ..core.tables import write_json, write_table
 from ..errors import Problem, StudyInvalid
+from ..evaluation import objectives
+from ..evaluation.evaluator import Evaluator
+from ..evaluation.seeds import comparison_seeds
 from ..study import CurveMeasurement, ScalarMeasurement
-from . import objectives
 from .method import CalibrationMethod
-from .tables import write_json, write_table
 
 
 def _sampler(name: str, seed: int):

@@ -25,17 +25,13 @@ import numpy as np
 import pandas as pd
 
 from ..core.fileio import output_folder
-from ..diagnosis.elements import (
-    Element,
-    Evaluator,
-    comparison_seeds,
-    elements,
-    values_by_element,
-)
+from ..core.tables import write_json, write_table
 from ..errors import Problem, StudyInvalid
+from ..evaluation.elements import Element, elements
+from ..evaluation.evaluator import Evaluator, values_by_element
+from ..evaluation.seeds import comparison_seeds
 from . import designs
 from .method import CalibrationMethod
-from .tables import write_json, write_table
 
 CV_FOLDS = 5
 RESTARTS = 3  # seeded L-BFGS starts per hidden size

@@ -1,7 +1,7 @@
 """Parameter uncertainty at the calibrated point, from local sensitivities and the uncertainties.
 
 With J the sensitivities of the targets' z-scores to the calibrated parameters (coded units, real runs
-with common seeds: diagnosis/sensitivity.py) and z = residual / sqrt(std_meas^2 + std_sim^2), the
+with common seeds: evaluation/sensitivity.py) and z = residual / sqrt(std_meas^2 + std_sim^2), the
 linearised covariance of the parameters is C = (J^T J)^-1 (pseudo-inverse), in coded units; each std is
 converted to actual units (linear range: x (high - low) / 2; log range: x value ln10 (log10 high -
 log10 low) / 2). Correlations are C_ij / sqrt(C_ii C_jj). A parameter is flagged as not identified by the
@@ -16,11 +16,13 @@ import math
 import numpy as np
 
 from ..core.fileio import atomic_write, output_folder
-from ..diagnosis.elements import Evaluator, calibrated_point, comparison_seeds, elements
-from ..diagnosis.sensitivity import Sensitivity, calibrated_unknown, measure
+from ..core.tables import write_json
 from ..errors import Problem, StudyInvalid
+from ..evaluation.elements import elements
+from ..evaluation.evaluator import Evaluator, calibrated_point
+from ..evaluation.seeds import comparison_seeds
+from ..evaluation.sensitivity import Sensitivity, calibrated_unknown, measure
 from ..study import Study
-from .tables import write_json
 
 STEP = 0.2
 SINGULAR_FLOOR = 1e-3

@@ -14,14 +14,14 @@ import numpy as np
 import pandas as pd
 
 from ..core.fileio import atomic_write, output_folder
-from ..diagnosis.elements import comparison_seeds
+from ..core.tables import write_json, write_table
+from ..evaluation.seeds import comparison_seeds
 from ..runs.batch import check_failure_limit, run_many
 from ..study import Study
 from . import ascent as climb
 from . import designs
 from .anova import analyze, reduce
 from .solve import solve
-from .tables import write_json, write_table
 
 STAGES = ("screen", "ascent", "rsm", "verify")
 

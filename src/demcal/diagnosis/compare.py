@@ -15,11 +15,13 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..calibrate.objectives import curve_rmse
-from ..calibrate.tables import markdown
+from ..core.tables import markdown
+from ..evaluation.elements import Element, elements
+from ..evaluation.evaluator import Evaluator, calibrated_point, failures_of, values_by_element
+from ..evaluation.objectives import curve_rmse
+from ..evaluation.seeds import comparison_seeds
 from ..study import CurveMeasurement, Study
-from .elements import (Element, Evaluator, calibrated_point, comparison_seeds, elements, failures_of,
-                       values_by_element, write_result)
+from .output import write_result
 
 FAIL_Z = 2.0
 

@@ -3,7 +3,7 @@
 Every number a verdict rests on is measured with real solver runs:
 
 1. At the calibrated point: the residual of every element, the sensitivities to the calibrated
-   parameters (finite differences, common random numbers; sensitivity.py), and for each candidate
+   parameters (finite differences, common random numbers; evaluation/sensitivity.py), and for each candidate
    effect probes at several magnitudes across its plausible range (probes.py).
 2. Refits (refit.py): the baseline (the calibrated parameters alone) and each candidate (those plus the
    effect's magnitude) get the same budget of real evaluations on fresh seeds; each hypothesis's chi2 is
@@ -32,17 +32,19 @@ import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
 from ..errors import Problem, StudyInvalid
+from ..evaluation.elements import elements
+from ..evaluation.evaluator import (Evaluator, calibrated_point, distinct_runs, element_means, failures_of,
+                                    values_by_element)
+from ..evaluation.seeds import comparison_seeds
+from ..evaluation.sensitivity import calibrated_unknown, measure
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study, TestDef, model_problems
 from .compare import trend_groups
-from .elements import (Evaluator, calibrated_point, comparison_seeds, distinct_runs, element_means, elements,
-                       failures_of, values_by_element, write_result)
+from .output import write_result
 from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import (EXTRA_ROUNDS, ROUNDS, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score,
-                    unfinished)
-from .sensitivity import calibrated_unknown, measure
+from .refit import EXTRA_ROUNDS, ROUNDS, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score, unfinished
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike

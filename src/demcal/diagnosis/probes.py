@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..evaluation.elements import Element
+from ..evaluation.sensitivity import paired_change
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study
-from .elements import Element
-from .sensitivity import paired_change
 
 MAGNITUDES = (0.25, 0.5, 1.0)
 SEEN_T = 2.5

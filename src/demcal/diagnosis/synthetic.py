@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..evaluation.evaluator import Evaluator
 from ..study import Study
-from .elements import Evaluator
 
 SYNTHETIC_SEED_BASE = 500  # seeds 501, 502, ...: never the calibration's (1..) or comparison's (1001..)
 

@@ -17,14 +17,7 @@ import numpy as np
 from ..core.curve import Curve
 from ..responses import heap
 from .base import Condition, FinalState, Geometry, Observable, ResponseError, register
-from .common import (
-    cylinder_stl,
-    frustum_stl,
-    liggghts_seeds,
-    rayleigh_time_s,
-    rectangle_stl,
-    sieve_classes,
-)
+from .common import cylinder_stl, frustum_stl, liggghts_seeds, rayleigh_time_s, rectangle_stl, sieve_classes
 
 FILL_SOLID_FRACTION = 0.20  # loose packing assumed when sizing the insertion region
 SIZE_CLASSES = 5  # the size_distribution effect's uniform spread, discretised

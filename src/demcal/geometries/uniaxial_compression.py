@@ -15,15 +15,7 @@ import numpy as np
 
 from ..core.curve import Curve
 from ..responses import curves
-from .base import (
-    Condition,
-    ConditionsView,
-    FinalState,
-    Geometry,
-    Observable,
-    ResponseError,
-    register,
-)
+from .base import Condition, ConditionsView, FinalState, Geometry, Observable, ResponseError, register
 from .common import bond_contacts_condition, tools_condition
 from .three_point_bending import quasi_static_warning
 

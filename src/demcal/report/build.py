@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..calibrate.tables import markdown
 from ..core.fileio import atomic_write, output_folder
+from ..core.tables import markdown
 from ..study import Study
 from ..versions import ladder_row
 from . import figures as fg

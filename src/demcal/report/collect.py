@@ -14,7 +14,7 @@ import pandas as pd
 
 from ..core.result import RunResult
 from ..diagnosis.compare import current_comparison
-from ..diagnosis.elements import Evaluator
+from ..evaluation.evaluator import Evaluator
 from ..study import Study
 from ..versions import current_version, load_version
 

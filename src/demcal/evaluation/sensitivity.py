@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from ..calibrate.designs import Factor
 from ..params import PARAMETERS
 from ..study import Study
-from .elements import Element, Evaluator, element_means, failures_of, values_by_element
+from .elements import Element
+from .evaluator import Evaluator, element_means, failures_of, values_by_element
+from .factors import Factor
 
 SIGMA_FLOOR = 1e-9  # relative: an element with no uncertainty at all still gets a finite weight
 

@@ -1,0 +1,8 @@
+"""The seeds of verification, comparison and diagnosis (calibration uses 1, 2, ...: fresh seeds test it)."""
+from __future__ import annotations
+
+COMPARE_SEED_BASE = 1000  # the seeds of verification, comparison and diagnosis: 1001, 1002, ...
+
+
+def comparison_seeds(replicates: int) -> list[int]:
+    return [COMPARE_SEED_BASE + i for i in range(1, replicates + 1)]
