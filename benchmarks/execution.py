@@ -37,9 +37,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from demcal.runs.runner import processes_working_in
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-from test_execution_real import solver_processes_in  # noqa: E402  (the suite's own check, one definition)
 
 STUDY = """
 [study]
@@ -210,7 +210,7 @@ class Chaos(threading.Thread):
 
     def run(self) -> None:
         while not self.stop.wait(self.rng.uniform(1.0, 3.0)):
-            pids = solver_processes_in(self.store)
+            pids = processes_working_in(self.store)
             if pids and self.rng.random() < 0.6:
                 self.solver_kills += _kill(self.rng.choice(pids))
             running = [p for p in self.store.glob("*.claim")]
@@ -272,7 +272,7 @@ def fault(root: Path, n: int) -> dict:
             demcal_kills += 1
             kept.update(_finished(store))
         time.sleep(0.5)
-        orphans = solver_processes_in(store)
+        orphans = processes_working_in(store)
         assert not orphans, f"solvers outlived a SIGKILL of demcal: {orphans}"
     process = _batch(study, points)  # the resume, under the chaos thread still
     passes += 1

@@ -16,6 +16,8 @@ import pytest
 
 from conftest import REPO, demcal, write_study
 
+from demcal.runs.runner import processes_working_in
+
 pytestmark = pytest.mark.solver
 
 INCLINE_STUDY = """
@@ -68,19 +70,6 @@ def read_results(path: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-def solver_processes_in(store: Path) -> list[int]:
-    """PIDs of processes whose working directory is inside the store (the solvers demcal started)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if str(store.resolve()) in os.readlink(entry / "cwd"):
-                    found.append(int(entry.name))
-            except OSError:
-                continue
-    return found
-
-
 def sigkill_mid_run(args: list[str], store: Path, finished: int) -> None:
     """Start `demcal ARGS`, SIGKILL it once `finished` runs have completed and another is under way (its
     claim exists), and wait for it to end."""
@@ -103,7 +92,7 @@ def test_sigkill_of_a_batch_loses_no_run_and_the_resume_repeats_none(tmp_path):
     store = study / "runs"
     sigkill_mid_run(["batch", str(study), "--table", str(table), "--workers", "1", "--quiet"], store, finished=2)
     time.sleep(1.0)
-    assert solver_processes_in(store) == [], "the solver outlived a SIGKILL of demcal"
+    assert processes_working_in(store) == [], "the solver outlived a SIGKILL of demcal"
     done = {p.parent.name: p.stat().st_mtime_ns for p in store.glob("*/result.json")}
     assert 2 <= len(done) < 8
 
@@ -151,7 +140,7 @@ def test_halve_time_step_handler_fixes_a_run_that_loses_its_particle(tmp_path):
     from conftest import DROP_STUDY
     study = write_study(tmp_path / "drop", DROP_STUDY + "\n[tests.conditions]\ntimestep_rayleigh_fraction = 0.4\n"
                         "steps_per_contact = 20\n")
-    template = (REPO / "templates" / "liggghts" / "drop_test.j2").read_text()
+    template = (REPO / "src" / "demcal" / "templates" / "liggghts" / "drop_test.j2").read_text()
     template = template.replace("fix integrate ball nve/sphere", "fix integrate ball nve/sphere\n"
                                 "{% if conditions.timestep_rayleigh_fraction > 0.2 %}velocity ball set 0 0 1000 "
                                 "units box{% endif %}")
@@ -227,7 +216,7 @@ def test_no_listening_socket_during_a_solver_run(tmp_path, solver):
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     samples = 0
     while process.poll() is None:
-        for pid in solver_processes_in(study / "runs"):
+        for pid in processes_working_in(study / "runs"):
             sockets = _socket_inodes(pid)
             assert not sockets & _listening_inodes(), f"solver process {pid} listens on a socket"
             samples += 1

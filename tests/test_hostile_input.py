@@ -24,7 +24,7 @@ def test_a_template_override_cannot_reach_python(tmp_path):
     marker = tmp_path / "PWNED"
     override = folder / "templates" / "liggghts"
     override.mkdir(parents=True)
-    original = (REPO / "templates/liggghts/angle_of_repose.j2").read_text()
+    original = (REPO / "src/demcal/templates/liggghts/angle_of_repose.j2").read_text()
     attack = "{{ lipsum.__globals__.os.system('touch " + str(marker) + "') }}"
     (override / "angle_of_repose.j2").write_text(original.replace("{% block procedure %}\n",
                                                                   "{% block procedure %}\n" + attack + "\n"))
@@ -41,7 +41,7 @@ def test_an_override_is_named_before_it_is_trusted(tmp_path):
     folder = write_study(tmp_path / "s", REPOSE_STUDY)
     override = folder / "templates" / "liggghts"
     override.mkdir(parents=True)
-    original = (REPO / "templates/liggghts/angle_of_repose.j2").read_text()
+    original = (REPO / "src/demcal/templates/liggghts/angle_of_repose.j2").read_text()
     (override / "angle_of_repose.j2").write_text(original.replace("# --- fixtures", "# --- fixtures (my lab)"))
     result = demcal("validate", str(folder))
     assert result.returncode == 0, result.stderr

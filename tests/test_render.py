@@ -71,7 +71,7 @@ def test_study_template_override(repose_study, tmp_path):
     plain = write_study(tmp_path / "plain", REPOSE_STUDY)
     override = repose_study / "templates" / "liggghts"
     override.mkdir(parents=True)
-    original = (Path(__file__).parents[1] / "templates/liggghts/angle_of_repose.j2").read_text()
+    original = (Path(__file__).parents[1] / "src/demcal/templates/liggghts/angle_of_repose.j2").read_text()
     (override / "angle_of_repose.j2").write_text(original.replace("# --- fixtures", "# --- fixtures (my lab)"))
     study = load(repose_study)
     deck = render_files(study.spec("repose"), repose_study)["in.liggghts"]

@@ -119,7 +119,7 @@ def test_failures_are_values(repose_study, bending_study):
     assert json.loads((broken.run_dir / "result.json").read_text())["failure"]["code"] == 120
 
     # 2. a NaN in the output (the script writes one)
-    original = (Path(__file__).parents[1] / "templates/yade/three_point_bending.j2").read_text()
+    original = (Path(__file__).parents[1] / "src/demcal/templates/yade/three_point_bending.j2").read_text()
     _override(bending_study, "yade", "three_point_bending.j2",
               original.replace("OUTPUT.update(curve)", 'curve["punch_force_N"][3] = float("nan")\nOUTPUT.update(curve)'))
     nan = run(bending_study, "bending")

@@ -63,7 +63,7 @@ restitution_velocity = { value = 0.5, std = 0.01, n = 10 }
     before = {name: spec_key(study.spec(name), folder) for name in ("repose", "drop")}
     override = folder / "templates" / "liggghts"
     override.mkdir(parents=True)
-    original = (REPO / "templates/liggghts/drop_test.j2").read_text()
+    original = (REPO / "src/demcal/templates/liggghts/drop_test.j2").read_text()
     (override / "drop_test.j2").write_text(original.replace("{% block procedure %}\n",
                                                          "{% block procedure %}\n# my lab's copy\n"))
     study = load(folder)

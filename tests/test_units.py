@@ -165,3 +165,14 @@ def test_an_empty_claim_left_by_a_killed_writer_is_taken_over(tmp_path):
     with store.claim("k1", timeout_s=1.0) as claim:
         assert claim.held and stale.read_text().split()[1] == str(os.getpid())
     assert not stale.exists() and not list(store.root.iterdir())  # no private file left behind
+
+
+def test_dask_executor_without_distributed_says_how_to_install(monkeypatch):
+    """Dask is optional: without `distributed` the executor refuses with the install line, no traceback."""
+    import sys
+
+    from demcal.errors import DemcalError
+    from demcal.runs.executors import DaskExecutor
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    with pytest.raises(DemcalError, match=r"demcal\[dask\]"):
+        DaskExecutor()

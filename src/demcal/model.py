@@ -2,7 +2,7 @@
 
 A model is a contact law plus the effects switched on; together they decide which parameters exist.
 Effects are data: each names its parameters and the value that means "off", and each solver that
-supports it has a template block `templates/<solver>/effects/<name>.j2`.
+supports it has a template block `src/demcal/templates/<solver>/effects/<name>.j2`.
 """
 from __future__ import annotations
 

@@ -16,11 +16,8 @@ from .numbers import format_number
 
 
 def default_template_root() -> Path:
-    here = Path(__file__).resolve().parent
-    packaged = here / "templates"  # inside a built wheel
-    if packaged.is_dir():
-        return packaged
-    return here.parents[1] / "templates"  # a source checkout (editable install)
+    """demcal's own templates: inside the package, in a checkout and in a built wheel alike."""
+    return Path(__file__).resolve().parent / "templates"
 
 
 def _finalize(value):

@@ -97,16 +97,16 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
     s = Section("Screening and steepest ascent")
     w.figs(s, fg.pareto_figures(record, folder) + fg.ascent_figure(record, folder))
     for target, anova in record.anovas("screen").items():
-        w.table(s, f"anova_screen_{fg._slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
+        w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
     w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
     if s.parts:
         sections.append(s)
     s = Section("Response surface")
     w.figs(s, fg.rsm_figures(record, folder))
     for target, anova in record.anovas("rsm").items():
-        w.table(s, f"anova_rsm_{fg._slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
+        w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
                 tb.anova_table(anova), "; ".join(anova.get("notes", [])))
-        w.table(s, f"fit_rsm_{fg._slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
+        w.table(s, f"fit_rsm_{fg.slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
     if s.parts:
         sections.append(s)
 

@@ -43,7 +43,7 @@ def _save(fig, folder: Path, figure: Figure) -> Figure:
     return figure
 
 
-def _slug(text: str) -> str:
+def slug(text: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in text).strip("_")
 
 
@@ -82,7 +82,7 @@ def curve_figures(record: StudyRecord, folder: Path) -> list[Figure]:
             ax.set_title(f"{test.name}: {observable}")
             ax.legend(fontsize=8)
             out.append(_save(fig, folder, Figure(
-                "comparison", f"curve_{_slug(test.name)}_{_slug(observable)}", f"{test.name}: {observable}",
+                "comparison", f"curve_{slug(test.name)}_{slug(observable)}", f"{test.name}: {observable}",
                 f"Measured {observable} (black, grey band: its uncertainty) and the simulated curves of every "
                 f"model version at its calibrated parameters (one line per seed).")))
     return out
@@ -173,7 +173,7 @@ def pareto_figures(record: StudyRecord, folder: Path) -> list[Figure]:
         ax.set_xlabel("|standardised effect| (t-value); orange: positive, blue: negative")
         ax.set_title(f"Screening Pareto chart: {target}")
         out.append(_save(fig, folder, Figure(
-            "screening", f"pareto_{_slug(target)}", f"Pareto chart of standardised effects: {target}",
+            "screening", f"pareto_{slug(target)}", f"Pareto chart of standardised effects: {target}",
             "Plackett-Burman screening: each factor's effect in units of its standard error; factors beyond the "
             "red line are significant at the screening alpha (dummy columns, if any, estimate the error).")))
     return out
@@ -280,7 +280,7 @@ def rsm_figures(record: StudyRecord, folder: Path, max_pairs: int = 3) -> list[F
             ax3.set_zlabel(_short(observable, 18), fontsize=7)
             ax3.set_title("response surface", fontsize=9)
             out.append(_save(fig, folder, Figure(
-                "response surface", f"rsm_{_slug(target)}_{_slug(a)}_{_slug(b)}", f"Response surface: {target}",
+                "response surface", f"rsm_{slug(target)}_{slug(a)}_{slug(b)}", f"Response surface: {target}",
                 f"The fitted second-order model of {target} over {a} and {b}, the other factors at the solution: "
                 "contour with the design runs and the solution, and the 3-D surface (as the papers' figures).")))
     return out

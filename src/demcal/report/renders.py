@@ -12,7 +12,7 @@ import numpy as np
 
 from ..geometries import GEOMETRIES
 from ..responses.heap import read_dump
-from .figures import Figure, _slug
+from .figures import Figure, slug
 
 
 def _read_liggghts_dump(path: Path) -> dict[str, np.ndarray]:
@@ -56,7 +56,7 @@ def render_final_state(run_dir: Path, geometry_name: str, test: str, label: str,
     cloud = pv.PolyData(data["points"])
     cloud["radius"] = data["radius"]
     cloud[title] = scalar(data)
-    name = f"render_{_slug(test)}_{_slug(label)}"
+    name = f"render_{slug(test)}_{slug(label)}"
     cloud.save(folder / f"{name}.vtp")
     spheres = cloud.glyph(geom=pv.Sphere(radius=1.0, theta_resolution=14, phi_resolution=14), scale="radius",
                           orient=False, factor=1.0)

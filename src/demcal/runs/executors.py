@@ -100,7 +100,11 @@ class LocalExecutor(Executor):
 
 class DaskExecutor(Executor):
     def __init__(self, scheduler: str | None = None, workers: int | None = None):
-        from distributed import Client, LocalCluster
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise DemcalError("--executor dask needs the Dask `distributed` package, an optional part of demcal: "
+                              "pip install 'demcal[dask]' (or -e '.[dask]' in a checkout); nothing was run") from None
         self.cluster = None
         if scheduler:
             try:

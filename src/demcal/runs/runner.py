@@ -53,6 +53,20 @@ def kill_all_running() -> int:
     return len(running)
 
 
+def processes_working_in(folder: Path) -> list[int]:
+    """PIDs of the processes whose working directory is inside `folder` (Linux /proc): the solvers started
+    in a store, which must not outlive demcal (the tests and the execution benchmark look for them)."""
+    found, inside = [], str(Path(folder).resolve())
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if inside in os.readlink(entry / "cwd"):
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+    return found
+
+
 def _kill_group(process: subprocess.Popen) -> None:
     try:
         os.killpg(process.pid, signal.SIGKILL)
