@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import templating
 from .core.spec import RunSpec
 from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES, ResponseError
