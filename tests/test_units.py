@@ -137,6 +137,7 @@ def test_a_designs_repeated_centre_points_are_run_with_new_seeds(monkeypatch, re
     """Centre replicates estimate the pure error only if they are real replicates: the k-th repeat of a
     point gets seeds shifted by k x replicates (the runner is replaced: this checks the specs it gets)."""
     from demcal.calibrate import workflow
+    from demcal.evaluation import evaluator
     text = (repose_study / "study.toml").read_text() + '\n[calibration]\ntargets = ["repose.angle_of_repose_deg"]\n'
     (repose_study / "study.toml").write_text(text)
     seen = []
@@ -144,7 +145,7 @@ def test_a_designs_repeated_centre_points_are_run_with_new_seeds(monkeypatch, re
     def fake_run_many(specs, store, folder, timeouts, workers, label, quiet):
         seen.extend(specs)
         return [RunResult(f"k{i}", s, "v", {"angle_of_repose_deg": 20.0 + s.seed}) for i, s in enumerate(specs)]
-    monkeypatch.setattr(workflow, "run_many", fake_run_many)
+    monkeypatch.setattr(evaluator, "run_many", fake_run_many)
     cal = workflow.Calibration(load(repose_study), quiet=True)
     frame = cal.evaluate("rsm", [{"friction_pp": 0.5}, {"friction_pp": 0.5}, {"friction_pp": 0.7}, {"friction_pp": 0.5}],
                          [1, 2])

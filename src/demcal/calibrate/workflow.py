@@ -15,8 +15,8 @@ import pandas as pd
 
 from ..core.fileio import atomic_write, output_folder
 from ..core.tables import write_json, write_table
+from ..evaluation.evaluator import Evaluator, RunCount
 from ..evaluation.seeds import comparison_seeds
-from ..runs.batch import check_failure_limit, run_many
 from ..study import Study
 from . import ascent as climb
 from . import designs
@@ -31,19 +31,12 @@ def target_name(target: tuple[str, str]) -> str:
 
 
 @dataclass
-class StageRuns:
-    points: int = 0
-    runs: int = 0  # distinct solver runs the stage needs
-    started: int = 0  # of those, started by this invocation (not cached)
-    failed: int = 0
-
-
-@dataclass
 class Calibration:
     study: Study
     workers: int | None = None
     quiet: bool = False
-    runs: dict[str, StageRuns] = field(default_factory=dict)
+    runs: dict[str, RunCount] = field(default_factory=dict)  # per stage
+    points: dict[str, int] = field(default_factory=dict)  # per stage
     notes: list[str] = field(default_factory=list)
 
     def __post_init__(self):
@@ -60,37 +53,24 @@ class Calibration:
     def evaluate(self, stage: str, points: list[dict[str, float]], seeds: list[int]) -> pd.DataFrame:
         """Mean and scatter of every target at each point (failed replicates excluded, counted)."""
         tests = sorted({t for t, _ in self.targets})
-        specs, where = [], []
+        evaluator = Evaluator(self.workers or None, self.quiet, self.runs.setdefault(stage, RunCount()))
         repeats: dict[tuple, int] = {}
-        for i, point in enumerate(points):
+        jobs, own_seeds = [], []
+        for point in points:
             values = {**self.fixed, **point}
             # a design's repeated point (its centre runs) is a true replicate: new seeds, so a test with
             # seed scatter gives the pure error (a deterministic test gives the same numbers again)
             key = tuple(sorted(values.items()))
             repeat = repeats[key] = repeats.get(key, -1) + 1
-            for test in tests:
-                for seed in seeds:
-                    seed = seed + repeat * len(seeds)
-                    specs.append(self.study.spec(test, values, seed))
-                    where.append((i, test, seed))
-        timeouts = [self.study.tests[t].timeout_s for _, t, _ in where]
-        results = run_many(specs, self.study.store, self.study.folder, timeouts, self.workers or None,
-                           label=stage, quiet=self.quiet)
-        check_failure_limit(results, f"calibration stage {stage}", self.config.max_failed_fraction)
-        keys = {r.key for r in results}
-        stats = self.runs.setdefault(stage, StageRuns())
-        stats.points += len(points)
-        stats.runs += len(keys)
-        stats.started += len({r.key for r in results if not r.cached})
-        stats.failed += len({r.key for r in results if not r.ok})
-        by_point: dict[tuple[int, str], list] = {}
-        for result, (i, test, _) in zip(results, where):
-            by_point.setdefault((i, test), []).append(result)
+            jobs.append((self.study, values, tests))
+            own_seeds.append([seed + repeat * len(seeds) for seed in seeds])
+        by_point = evaluator.run(jobs, seeds, f"calibration stage {stage}", point_seeds=own_seeds)
+        self.points[stage] = self.points.get(stage, 0) + len(points)
         rows = []
         for i in range(len(points)):
             row = {"point": i + 1}
             for test, observable in self.targets:
-                got = by_point[(i, test)]
+                got = by_point[i][test]
                 ok = [r.responses[observable] for r in got if r.ok]
                 name = f"{test}.{observable}"
                 row[name] = float(np.mean(ok)) if ok else math.nan
@@ -297,7 +277,7 @@ class Calibration:
                 summary["calibrated"] = surface["chosen"]
                 if until == "verify":
                     summary["verification"] = self.verify(surface["chosen"])
-        summary["runs"] = {stage: vars(s) for stage, s in self.runs.items()}
+        summary["runs"] = {stage: {"points": self.points.get(stage, 0), **vars(s)} for stage, s in self.runs.items()}
         summary["notes"] = self.notes
         write_json(self.out, "summary", summary)
         return summary

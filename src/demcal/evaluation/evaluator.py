@@ -37,13 +37,14 @@ class Evaluator:
     limit_failures: bool = True  # stop at the study's max_failed_fraction per batch (Optuna counts trials instead)
 
     def run(self, points: list[tuple[Study, dict[str, float], list[str]]], seeds: list[int],
-            label: str) -> list[dict[str, list[RunResult]]]:
-        """points: (study variant, parameter overrides, tests to run). Returns, per point, the runs of
-        each test in seed order. All points go to the runner at once so every core is busy."""
+            label: str, point_seeds: list[list[int]] | None = None) -> list[dict[str, list[RunResult]]]:
+        """points: (study variant, parameter overrides, tests to run); every point runs `seeds`, or its own
+        seeds from `point_seeds`. Returns, per point, the runs of each test in seed order. All points go to
+        the runner at once so every core is busy."""
         specs, where, timeouts = [], [], []
         for i, (study, values, tests) in enumerate(points):
             for test in tests:
-                for seed in seeds:
+                for seed in (point_seeds[i] if point_seeds is not None else seeds):
                     specs.append(study.spec(test, values, seed))
                     where.append((i, test))
                     timeouts.append(study.tests[test].timeout_s)
