@@ -1,7 +1,7 @@
 """The simulation's seed scatter of each element, pooled over every point the study's store holds.
 
 Two or three seeds at one point say little about a test's scatter: the standard deviation of two values
-has one degree of freedom, and 13 % of the time it comes out below a sixth of the true one, which makes a
+has one degree of freedom, and one time in ten it comes out below a sixth of the true one, which makes a
 sound model look six times too far from its measurement. A DEM test's seed scatter changes slowly with
 the parameters, so every point of the store that ran the same test (same solver, geometry, conditions,
 contact law, effects and material) with two or more seeds adds its within-point deviations. Points whose
