@@ -315,7 +315,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
                      "noise_threshold": converge_threshold,
                      "converged": bool(chi2_now - chi2_0 <= converge_threshold)})
     dof = max(1, n - p)
-    within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof) and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
+    within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof)
+                        and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
     failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
     groups = trend_groups(study, items)
     ranked = []
