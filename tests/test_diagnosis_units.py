@@ -329,3 +329,18 @@ def test_no_correction_while_the_calibrated_point_is_the_best_real_point():
     h.evaluations.append(worse)
     assert correction(h, r, jw, np.ones(1), x0, start_chi2=9.0)(np.zeros(0)) == pytest.approx([0.0])
     assert correction(h, r, jw, np.ones(1), x0)(np.zeros(0)) == pytest.approx([18.0 - 3.6])
+
+
+def test_seed_scatter_is_pooled_over_points_of_a_similar_level():
+    """Two seeds that agree by chance must not make the scatter small: the store's other points of the same
+    test pool in; a point at a very different level (a force twice as large) does not."""
+    from demcal.evaluation.scatter import pool
+    rng = np.random.default_rng(3)
+    lucky = np.array([20.50, 20.55])  # a 2-seed std of 0.035 where the test scatters by 2.5
+    others = [rng.normal(20.0, 2.5, 2) for _ in range(40)]
+    std, dof, k = pool([lucky] + others, 20.5)
+    assert 1.8 < std < 3.2 and dof == 41 and k == 41
+    far = [rng.normal(60.0, 10.0, 3) for _ in range(10)]
+    assert pool([lucky] + others + far, 20.5)[2] == 41  # the far points are left out
+    assert pool([lucky], 20.5)[0] == pytest.approx(np.std(lucky, ddof=1))
+    assert pool([np.array([1.0, math.nan])], 1.0) == (0.0, 0, 0)  # one finite value: no scatter to pool

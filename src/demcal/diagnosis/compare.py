@@ -1,7 +1,7 @@
 """`demcal compare`: the calibrated model on every test of the study, against every measurement.
 
-For each element: measured ± std, simulated mean ± replicate scatter, residual, relative error and
-z = residual / sqrt(std_meas^2 + std_sim^2). For curves, the RMSE on the measured abscissae and the
+For each element: measured ± std, simulated mean ± seed scatter (pooled over the store's points of the
+same test: evaluation/scatter.py), residual, relative error and z = residual / sqrt(std_meas^2 + std_sim^2). For curves, the RMSE on the measured abscissae and the
 region where the model departs most. Across tests of one geometry that differ in their conditions
 (confining pressures, heap sizes, speeds), the trend of the residual with the condition, in the
 observable's unit with its uncertainty. "Where it fails" lists
@@ -19,6 +19,7 @@ from ..core.tables import markdown
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator, calibrated_point, failures_of, values_by_element
 from ..evaluation.objectives import curve_rmse
+from ..evaluation.scatter import pooled
 from ..evaluation.seeds import comparison_seeds
 from ..study import CurveMeasurement, Study
 from .output import write_result
@@ -26,16 +27,20 @@ from .output import write_result
 FAIL_Z = 2.0
 
 
-def element_row(e: Element, values: np.ndarray) -> dict:
+def element_row(e: Element, values: np.ndarray, pooled_std: float | None = None, pooled_dof: int = 0) -> dict:
+    """One element at one point; `pooled_std`: the seed scatter pooled over the store (evaluation/scatter.py),
+    else the scatter of this point's own seeds."""
     ok = values[np.isfinite(values)]
     n = len(ok)
     mean = float(np.mean(ok)) if n else math.nan
-    sim_std = float(np.std(ok, ddof=1)) if n > 1 else 0.0
+    own_std = float(np.std(ok, ddof=1)) if n > 1 else 0.0
+    sim_std = own_std if pooled_std is None else float(pooled_std)
     combined = math.sqrt(e.measured_std**2 + sim_std**2)
     residual = mean - e.measured
     z = residual / combined if combined > 0 else (0.0 if residual == 0 else math.copysign(math.inf, residual))
     return {"element": e.name, "test": e.test, "observable": e.observable, "region": e.region, "unit": e.unit,
             "measured": e.measured, "measured_std": e.measured_std, "simulated": mean, "simulated_std": sim_std,
+            "simulated_std_here": own_std, "simulated_std_dof": int(pooled_dof if pooled_std is not None else max(n - 1, 0)),
             "replicates": n, "residual": residual,
             "relative_error": abs(residual) / abs(e.measured) if e.measured else math.nan, "z": z,
             "std_assumed": e.std_assumed}
@@ -184,7 +189,8 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
     seeds = comparison_seeds(max(2, replicates))
     runs = _runs_at(evaluator, study, point, seeds, label)
     values = values_by_element(runs, items)
-    rows = [element_row(e, values[e.name]) for e in items]
+    spread = pooled(study, items, values)
+    rows = [element_row(e, values[e.name], spread.std[i], int(spread.dof[i])) for i, e in enumerate(items)]
     result = {"study": study.name, "effects": list(study.model.effects), "parameters": point,
               "parameters_from": source,
               "calibrated": [n for n, s in study.parameters.items() if s.calibrated],
@@ -195,6 +201,10 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
     assumed = sorted({r["element"].split("[")[0] for r in rows if r["std_assumed"]})
     result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
                        if assumed else [])
+    result["notes"].append(f"simulated_std: the seed scatter pooled over the store's points of each test at a "
+                           f"similar level ({int(spread.points.min(initial=0))}-{int(spread.points.max(initial=0))} "
+                           f"points, {int(spread.dof.min(initial=0))}-{int(spread.dof.max(initial=0))} degrees of "
+                           "freedom); this point's own seeds alone: simulated_std_here")
     if write:
         write_result(study, "compare", result, compare_markdown(result))
     return result, runs

@@ -22,6 +22,7 @@ from ..study import Study
 from .elements import Element
 from .evaluator import Evaluator, element_means, failures_of, values_by_element
 from .factors import Factor
+from .scatter import pooled
 
 SIGMA_FLOOR = 1e-9  # relative: an element with no uncertainty at all still gets a finite weight
 
@@ -68,7 +69,7 @@ class Sensitivity:
     unknowns: list[Unknown]
     base_values: dict[str, np.ndarray]  # per element, per seed
     mean: np.ndarray  # simulated mean per element
-    sim_std: np.ndarray  # replicate scatter per element, pooled over every evaluated point
+    sim_std: np.ndarray  # seed scatter per element, pooled over the store's points (scatter.py)
     sigma: np.ndarray  # sqrt(std_meas^2 + std_sim^2)
     jacobian: np.ndarray  # d mean / d x (scaled units), per element and unknown
     jacobian_se: np.ndarray  # its standard error
@@ -103,19 +104,14 @@ def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns
     base_values = values_by_element(results[0], items)
     n_e, n_u = len(items), len(unknowns)
     jac, se = np.zeros((n_e, n_u)), np.zeros((n_e, n_u))
-    pooled = [[np.nanvar(base_values[e.name], ddof=1)] if np.isfinite(base_values[e.name]).sum() > 1 else []
-              for e in items]
     for j, u in enumerate(unknowns):
         values = values_by_element(results[j + 1], items)
         for i, e in enumerate(items):
-            got = values[e.name]
-            change = paired_change(got, base_values[e.name])
+            change = paired_change(values[e.name], base_values[e.name])
             if change is not None:
                 jac[i, j], se[i, j] = change[0] / u.step, change[1] / abs(u.step)
-            if np.isfinite(got).sum() > 1:
-                pooled[i].append(float(np.nanvar(got, ddof=1)))
     mean = element_means(base_values, items)
-    sim_std = np.array([math.sqrt(np.mean(p)) if p else 0.0 for p in pooled])
+    sim_std = pooled(study, items, base_values).std  # every point of the store, these included
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
     sigma = np.maximum(np.sqrt(meas_std**2 + sim_std**2), floor)
