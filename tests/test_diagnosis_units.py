@@ -63,10 +63,15 @@ TWO_HEAPS = (DEMO.replace('name = "incline"', 'name = "heap_big"')
                       "angle_of_repose_deg = { value = 20.0, std = 1.0, n = 5 }").split("[calibration]")[0])
 
 
-def _case(tmp_path, residual_deg, refits: dict[str, tuple[float, list[float]]], probes: dict[str, list[list[float]]],
-          sim_std=0.5, baseline_refit=None):
+def _case(tmp_path, *args, **kwargs):
+    study, sens, cal, hyps, items = _hypotheses(tmp_path, *args, **kwargs)
+    return analyse(study, sens, cal, hyps, items)
+
+
+def _hypotheses(tmp_path, residual_deg, refits: dict[str, tuple[float, list[float]]],
+                probes: dict[str, list[list[float]]], sim_std=0.5, baseline_refit=None, coded=0.0):
     """A two-heap study (heap: small cylinder, heap_big: large) with given residuals (deg, std 1), the
-    refits' measured z per hypothesis (magnitude, z) and each candidate's probe shifts per magnitude (deg)."""
+    refits' measured z per hypothesis (magnitude, z; at calibrated coordinate `coded`) and each candidate's probe shifts per magnitude (deg)."""
     study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
     items = elements(study)
     assert [e.name for e in items] == ["heap.angle_of_repose_deg", "heap_big.angle_of_repose_deg"]
@@ -84,8 +89,9 @@ def _case(tmp_path, residual_deg, refits: dict[str, tuple[float, list[float]]], 
                       np.full((1, 4, 2), 0.1), [])
         a, z = refits[effect]
         z = np.array(z)
-        hyps.append(Hypothesis(effect, probe, [Evaluation(np.zeros(1), np.array([a]), z, mean, z, float(np.sum(z**2)))]))
-    return analyse(study, sens, cal, hyps, items)
+        hyps.append(Hypothesis(effect, probe, [Evaluation(np.full(1, coded), np.array([a]), z, mean, z,
+                                                          float(np.sum(z**2)))]))
+    return study, sens, cal, hyps, items
 
 
 def test_a_candidate_with_the_wrong_trend_is_not_the_answer(tmp_path):
@@ -149,6 +155,37 @@ def test_a_calibration_its_own_refit_improves_is_not_converged(tmp_path):
               baseline_refit=[0.2, -0.3])
     assert not d["baseline"]["converged"] and "not at a local optimum" in d["verdict"]
     assert d["verdict_kind"] == "nothing"
+
+
+class _Runs:
+    """Stands in for the evaluator in one logic test: every point gives the same heap angles."""
+
+    def __init__(self, angles):
+        self.angles, self.points = angles, []
+
+    def run(self, points, seeds, label=""):
+        from types import SimpleNamespace
+        self.points += points
+        return [{t: [SimpleNamespace(ok=True, key=f"{t}{s}", responses={"angle_of_repose_deg": self.angles[t]})
+                     for s in seeds] for t in tests} for _, _, tests in points]
+
+
+def test_a_candidate_whose_gain_the_calibrated_parameters_reach_alone_is_not_missing(tmp_path):
+    # the calibration stalled 6 deg off; cohesion's refit moved friction to coded 0.5 and fits. The baseline
+    # run there (cohesion off) fits as well, so the gain was friction's, not cohesion's
+    from demcal.diagnosis.diagnose import _controls
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    stalled = analyse(*_hypotheses(tmp_path / "a", *args, baseline_refit=[-5.3, -5.3], coded=0.5))
+    assert stalled["verdict_kind"] == "missing", stalled["verdict"]
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args, baseline_refit=[-5.3, -5.3], coded=0.5)
+    measured = {e.test: e.measured for e in items}
+    runs = _Runs({"heap": measured["heap"] + 0.2, "heap_big": measured["heap_big"] - 0.3})
+    _controls(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, [2001, 2002], items)
+    (control,) = runs.points
+    assert control[0] is study and control[1]["friction_pp"] == pytest.approx(0.5)  # the effect off, friction moved
+    d = analyse(study, sens, cal, hyps, items)
+    assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] == "nothing", d["verdict"]
+    assert not d["baseline"]["converged"] and d["baseline"]["rounds"][-1]["at_refit_of"] == "cohesion"
 
 
 def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():

@@ -44,7 +44,8 @@ from ..study import Study, TestDef, model_problems
 from .compare import trend_groups
 from .output import write_result
 from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import EXTRA_ROUNDS, ROUNDS, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score, unfinished
+from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score,
+                    unfinished)
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
@@ -177,6 +178,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]
     refit_seeds = [REFIT_SEED_BASE + i for i in range(1, len(seeds) + 1)]
     _refit(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
+    _controls(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items)
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
@@ -258,6 +260,32 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
             adapt_trust(h, ev, reference, centre)
 
 
+def _controls(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds,
+              items) -> None:
+    """The baseline at each candidate's refitted calibrated coordinates, the effect off (one real point per
+    candidate that beat the baseline, in one batch). A candidate's gain is the effect's only when the
+    calibrated parameters alone, moved where its refit moved them, do not reach it too: a calibration that
+    had stalled (a jumpy response, a step the trust region kept too short) is so not taken for a missing
+    effect. These points join the baseline's refit; its chi2 stays the lowest it measured."""
+    base = hypotheses[0]
+    measured = np.array([e.measured for e in items])
+    required = np.isfinite(sens.residual)
+    reference = base.best.chi2 if base.best is not None else math.inf
+    chosen = [h for h in hypotheses[1:] if h.best is not None and h.best.chi2 < reference
+              and not any(np.allclose(h.best.coded, e.coded) for e in base.evaluations)]
+    if not chosen:
+        return
+    points = [(study, {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, h.best.coded)}}, list(study.tests))
+              for h in chosen]
+    results = evaluator.run(points, seeds, label="diagnose: the baseline where each candidate's refit went")
+    for h, runs in zip(chosen, results):
+        ev = Evaluation(h.best.coded.copy(), np.zeros(0), np.full(len(items), math.nan), origin=h.name)
+        score(ev, element_means(values_by_element(runs, items), items), measured, sens.sigma, required)
+        ev.failures = failures_of(runs)
+        base.evaluations.append(ev)
+        base.runs += distinct_runs(runs)
+
+
 def _tau(sens) -> np.ndarray:
     """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
     n = max((len(v) for v in sens.base_values.values()), default=1)
@@ -294,8 +322,10 @@ def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
             "max_abs_z_after": float(np.nanmax(np.abs(best.z))) if best is not None else math.nan,
             "z_after": {e.name: float(z) for e, z in zip(items, best.z)} if best is not None else {},
             "recalibrated": {u.name: u.actual(x) for u, x in zip(calibrated, best.coded)} if best is not None else {},
-            "rounds": [{"magnitude": ev.magnitude.tolist(), "predicted_chi2": ev.predicted_chi2, "chi2": ev.chi2,
-                        "failures": ev.failures} for ev in h.evaluations],
+            "rounds": [{"magnitude": ev.magnitude.tolist(),
+                        "predicted_chi2": None if ev.origin else ev.predicted_chi2, "chi2": ev.chi2,
+                        "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {})}
+                       for ev in h.evaluations],
             "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
 
 

@@ -51,6 +51,7 @@ class Evaluation:
     z: np.ndarray = field(default_factory=lambda: np.zeros(0))
     chi2: float = math.inf
     failures: list[str] = field(default_factory=list)
+    origin: str = ""  # a baseline control: the candidate whose refitted calibrated coordinates it ran at
 
     @property
     def predicted_chi2(self) -> float:
