@@ -127,7 +127,7 @@ def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise
     # resistance does not by itself, but it improves the fit by AIC and chi2_95 and lies within noise of
     # cohesion: the data cannot say which; an alternative that explains nothing does not tie
     probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
-    d = _case(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [2.0, -2.0])},
+    d = _case(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [1.5, -1.5])},
               probes, sim_std=2.0)
     rows = {c["effect"]: c for c in d["candidates"]}
     assert rows["cohesion"]["beyond_noise"] and not rows["rolling_resistance"]["beyond_noise"]
@@ -381,3 +381,32 @@ def test_seed_scatter_is_pooled_over_points_of_a_similar_level():
     assert pool([lucky] + others + far, 20.5)[2] == 41  # the far points are left out
     assert pool([lucky], 20.5)[0] == pytest.approx(np.std(lucky, ddof=1))
     assert pool([np.array([1.0, math.nan])], 1.0) == (0.0, 0, 0)  # one finite value: no scatter to pool
+
+
+def test_a_finite_difference_under_the_seed_scatter_is_not_resolved_and_its_step_grows():
+    from demcal.evaluation.sensitivity import MAX_STEP, _grown, resolved
+    items = [Element("heap", "angle_of_repose_deg", 20.0, 1.0, "deg")]
+    u = Unknown("friction_pw", 0.7, -1.0, 1.0, 0.2)
+
+    def sens(change_deg, sim_std):
+        return Sensitivity(items, [u], {items[0].name: np.array([15.0, 16.0])}, np.array([15.5]),
+                           np.array([sim_std]), np.array([1.5]), np.array([[change_deg / u.step]]),
+                           np.array([[0.1 / u.step]]), [])
+    # 1 deg over a 10 % step, on heaps whose seeds scatter 1.3 deg: two seeds cannot say its sign
+    assert not resolved(sens(1.0, 1.3), 0)
+    assert resolved(sens(4.0, 1.3), 0) and resolved(sens(1.0, 0.2), 0)
+    grown = _grown(u)  # 0.2 -> 0.4 does not fit above 0.7: it turns to the side with room
+    assert grown.step == pytest.approx(-0.4)
+    assert _grown(Unknown("friction_pw", 0.0, -1.0, 1.0, MAX_STEP)) is None
+
+
+def test_candidates_are_ranked_by_aic_so_two_parameters_must_earn_their_place(tmp_path):
+    # rolling resistance (two parameters) fits a little closer than cohesion (one): by chi2 it would
+    # lead; by AIC cohesion does, and the two tie
+    probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
+    d = _case(tmp_path, [-6.0, -6.0], {"cohesion": (0.8, [0.5, -0.5]), "rolling_resistance": (0.8, [0.3, -0.3])},
+              probes)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    assert rows["rolling_resistance"]["chi2_after"] < rows["cohesion"]["chi2_after"]
+    assert [c["effect"] for c in d["candidates"]][:2] == ["cohesion", "rolling_resistance"]
+    assert d["verdict_kind"] == "indistinguishable" and d["indistinguishable"][0]["aic_gap"] > 0

@@ -30,7 +30,7 @@ from ..core.tables import write_json, write_table
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
 from ..evaluation.seeds import comparison_seeds
-from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure
+from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from .method import CalibrationMethod
 
 MIN_TRUST = 0.02
@@ -55,7 +55,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         history, stop = [], None
         unknowns = self._unknowns(values)
         names = [u.name for u in unknowns]
-        sens = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
+        sens = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
         best = (values, sens.residual, sens.columns(names), float(np.nansum(sens.residual**2)), sens)
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
         measurements, updates, updated = 1, 0, False
@@ -91,7 +91,8 @@ class LeastSquaresCalibration(CalibrationMethod):
                 how = "Broyden update"
             elif updated:  # an updated model misled: measure the sensitivities afresh at the best point
                 trust /= 2.0
-                fresh = measure(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
+                fresh = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds,
+                                         "least squares")
                 best = (values, fresh.residual, fresh.columns(names), best[3], fresh)
                 measurements += 1
                 how = "rejected: sensitivities measured again at the best point"

@@ -12,11 +12,12 @@ Every number a verdict rests on is measured with real solver runs:
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit, and the trend each candidate produces in its probes. A
    candidate that would change the level but pushes the trend the wrong way is not the answer.
-4. Verdict, one of: "missing" (one candidate lowers chi2 beyond noise, matches the trends, and no other
-   comes close), "indistinguishable" (another that matches the trends and improves the fit plausibly,
-   by AIC and chi2_95 of its parameters, lies within noise of it: the tests that would separate them are
-   named), "nothing" (the refitted baseline is within noise and no candidate is
-   beyond it), "outside" (the misfit exceeds noise and no registered candidate explains it).
+4. Verdict (candidates ranked by AIC), one of: "missing" (one candidate lowers chi2 beyond noise,
+   matches the trends, and no other comes close), "indistinguishable" (another that matches the trends
+   and improves the fit plausibly, by AIC and chi2_95 of its parameters, lies within noise of it by AIC,
+   against the seed noise of the two refit chi2 values: the tests that would separate them are named),
+   "nothing" (the refitted baseline is within noise and no candidate is beyond it), "outside" (the
+   misfit exceeds noise and no registered candidate explains it).
 
 Beyond noise: the chi2 reduction over the refitted baseline exceeds the 99 % point of chi-square with
 as many degrees of freedom as the effect has parameters, twice that number (AIC), and three standard
@@ -36,7 +37,7 @@ from ..evaluation.elements import elements
 from ..evaluation.evaluator import (Evaluator, calibrated_point, distinct_runs, element_means, failures_of,
                                     values_by_element)
 from ..evaluation.seeds import comparison_seeds
-from ..evaluation.sensitivity import calibrated_unknown, measure
+from ..evaluation.sensitivity import calibrated_unknown, measure_resolved
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
@@ -44,8 +45,8 @@ from ..study import Study, TestDef, model_problems
 from .compare import trend_groups
 from .output import write_result
 from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose, score,
-                    unfinished)
+from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose,
+                    score, unfinished)
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
@@ -54,7 +55,9 @@ WITHIN_NOISE_Z = 3.0
 # 95 % point alone calls one correct model in twenty incomplete, before the laboratory's model-form
 # differences (its tools, its packing, its post-processing) add their share
 WITHIN_NOISE_QUANTILE = 0.99
-TIE_Z = 3.0  # two candidates tie when their chi2 differ by less than this many noise sd (or chi2(1) 95 %)
+# two candidates tie when their AIC differ by less than this many sd of their two refit chi2 values' seed
+# noise (or chi2(1) 95 %)
+TIE_Z = 3.0
 
 
 def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[list[str], dict[str, str]]:
@@ -172,7 +175,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     calibrated = [calibrated_unknown(study, n, point[n], CALIBRATED_STEP)
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
-    sens = measure(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
+    sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
     base_runs = evaluator.count.runs
     probes, probe_runs = _probes(evaluator, study, point, allowed, items, seeds)
     hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]
@@ -359,7 +362,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
         zc = best.z if best is not None else np.full(len(r), math.nan)
         k = row["parameters_added"]
         reduction = chi2_0 - row["chi2_after"]
-        noise_sd = math.hypot(sd_0, chi2_noise_sd(zc, tau))
+        own_sd = chi2_noise_sd(zc, tau)
+        noise_sd = math.hypot(sd_0, own_sd)
         threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
         seen = h.probe.seen(items)
         trends = _trend_signatures(groups, items, sens, h.probe, magnitude)
@@ -376,6 +380,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
             "parameters": setting(h.name, found),
             "fraction_explained": max(0.0, reduction) / chi2_0 if chi2_0 > 0 else 0.0,
             "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
+            "chi2_own_noise_sd": own_sd,
             "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
             "matches_trends": all(t["matches"] for t in trends), "trends": trends,
             "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
@@ -389,7 +394,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
             "fixes": [names[i] for i in range(len(names)) if names[i] in failing and np.isfinite(zc[i])
                       and abs(zc[i]) <= 2.0]})
         ranked.append(row)
-    ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["chi2_after"]))
+    # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
+    ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
     ties = _ties(study, ranked, items)
     kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
@@ -417,12 +423,16 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
     for other in ranked:
         if other is best or not (other["matches_trends"] and other["plausible"]):
             continue
-        gap = other["chi2_after"] - best["chi2_after"]
-        if gap < max(float(chi2_dist.ppf(0.95, 1)), TIE_Z * math.hypot(best["chi2_noise_sd"], other["chi2_noise_sd"])):
+        # the AIC gap (chi2 and 2 per parameter), against the seed noise of the two refit chi2 values alone:
+        # the baseline's noise enters each candidate's bar of "beyond noise", not their difference
+        gap = other["aic"] - best["aic"]
+        if gap < max(float(chi2_dist.ppf(0.95, 1)),
+                     TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"])):
             za, zb = best["z_after"], other["z_after"]
             diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
             measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
-            out.append({"effects": [best["effect"], other["effect"]], "chi2_gap": gap,
+            out.append({"effects": [best["effect"], other["effect"]], "aic_gap": gap,
+                        "chi2_gap": other["chi2_after"] - best["chi2_after"],
                         "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
                         "moved_by_one_only": measured,
                         "separating": separating_geometries(study, best["effect"], other["effect"])})
@@ -514,7 +524,8 @@ def diagnosis_markdown(d: dict) -> str:
                          f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
                          f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
     for p in d["indistinguishable"]:
-        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (chi2 gap {p['chi2_gap']:.3g}); "
+        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (AIC gap {p['aic_gap']:.3g}, "
+                  f"chi2 gap {p['chi2_gap']:.3g}); "
                   f"tests that would separate them: {'; '.join(p['separating_tests']) or 'none in the library'}"]
     if d["refused"]:
         lines += ["", "Not tried: " + "; ".join(f"{k} ({v})" for k, v in d["refused"].items())]

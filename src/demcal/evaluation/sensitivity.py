@@ -12,7 +12,7 @@ whether a sensitivity is distinguishable from simulation noise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -25,6 +25,8 @@ from .factors import Factor
 from .scatter import pooled
 
 SIGMA_FLOOR = 1e-9  # relative: an element with no uncertainty at all still gets a finite weight
+RESOLVED_T = 2.0  # a finite difference is resolved when some element changes by this many standard errors
+MAX_STEP = 0.8  # coded units: the largest finite-difference step `measure_resolved` grows to
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,51 @@ def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns
     sigma = np.maximum(np.sqrt(meas_std**2 + sim_std**2), floor)
     failures = sorted({f for r in results for f in failures_of(r)})
     return Sensitivity(items, unknowns, base_values, mean, sim_std, sigma, jac, se, failures)
+
+
+def resolved(sens: Sensitivity, j: int) -> bool:
+    """Does some element's change over unknown j's step exceed RESOLVED_T standard errors? The error is
+    the larger of the per-seed differences' (common random numbers) and the one the pooled seed scatter
+    gives two independent means: two seeds say little about their own difference, and a chaotic test
+    (a heap, a crack) gains little from common seeds."""
+    n = max((len(v) for v in sens.base_values.values()), default=1)
+    step = abs(sens.unknowns[j].step)
+    change = np.abs(sens.jacobian[:, j]) * step
+    se = np.maximum(sens.jacobian_se[:, j] * step, sens.sim_std * math.sqrt(2.0 / max(n, 1)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(se > 0, change / se, np.where(change > 0, np.inf, 0.0))
+    return bool(np.any(t >= RESOLVED_T))
+
+
+def _grown(u: Unknown) -> Unknown | None:
+    """u with twice its step (up to MAX_STEP), on whichever side of x0 has room for the longer step (its
+    own side on a tie); None when it cannot grow."""
+    size = min(2.0 * abs(u.step), MAX_STEP)
+    own = 1.0 if u.step >= 0 else -1.0
+    options = [(min(size, (u.upper - u.x0) if sign > 0 else (u.x0 - u.lower)), sign == own, sign)
+               for sign in (own, -own)]
+    h, _, sign = max(options)
+    return replace(u, step=float(sign * h)) if h > abs(u.step) * 1.01 else None
+
+
+def measure_resolved(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
+                     items: list[Element], seeds: list[int], label: str) -> Sensitivity:
+    """measure(), then again with twice the step for every unknown whose change no element resolves over
+    the seed noise (`resolved`), until each is resolved or its step reaches MAX_STEP or the bounds. A step
+    of a tenth of a range under a heap's scatter gives a sensitivity of either sign, and a calibration
+    led by it walks the wrong way; the base point comes back from the store."""
+    sens = measure(evaluator, study, base, unknowns, items, seeds, label)
+    while True:
+        weak = {j: g for j in range(len(sens.unknowns)) if not resolved(sens, j)
+                and (g := _grown(sens.unknowns[j])) is not None}
+        if not weak:
+            return sens
+        again = measure(evaluator, study, base, list(weak.values()), items, seeds, f"{label} (larger steps)")
+        jac, se, now = sens.jacobian.copy(), sens.jacobian_se.copy(), list(sens.unknowns)
+        for k, (j, g) in enumerate(weak.items()):
+            jac[:, j], se[:, j], now[j] = again.jacobian[:, k], again.jacobian_se[:, k], g
+        sens = replace(sens, unknowns=now, jacobian=jac, jacobian_se=se, sim_std=again.sim_std, sigma=again.sigma,
+                       failures=sorted(set(sens.failures) | set(again.failures)))
 
 
 @dataclass
