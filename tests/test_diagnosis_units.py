@@ -10,7 +10,8 @@ import pytest
 from conftest import REPO, demcal, write_study
 
 from demcal.diagnosis.compare import _trends, element_row, weighted_error
-from demcal.diagnosis.diagnose import analyse, candidate_effects, separating_geometries
+from demcal.diagnosis.diagnose import candidate_effects
+from demcal.diagnosis.verdict import analyse, separating_geometries
 from demcal.diagnosis.probes import MAGNITUDES, Probe
 from demcal.diagnosis.refit import Evaluation, Hypothesis, correction, propose, unfinished, usable_magnitudes
 from demcal.evaluation.elements import Element, elements
@@ -322,7 +323,8 @@ def test_parameter_uncertainty_and_identifiability_from_sensitivities():
 
 
 def test_a_separating_test_that_gives_the_same_value_at_both_refits_is_said_not_to_separate_them():
-    from demcal.diagnosis.diagnose import _tie_text, separates
+    from demcal.diagnosis.diagnose import separates
+    from demcal.diagnosis.verdict import tie_text
     assert not separates(np.array([0.5, 0.5]), np.array([0.5, 0.5]))  # deterministic and equal
     assert not separates(np.array([9.0, 11.0]), np.array([10.0, 10.5]))  # within seed scatter
     assert separates(np.array([0.5, 0.5]), np.array([9.0, 9.0]))
@@ -331,7 +333,7 @@ def test_a_separating_test_that_gives_the_same_value_at_both_refits_is_said_not_
     def verdict(same: bool) -> str:
         values = {"rolling_onset_angle_deg": {"rolling_resistance": 0.5, "cohesion": 0.5 if same else 9.0,
                                               "unit": "deg", "separates": not same}}
-        return _tie_text({"verdict_template": "Cannot be told apart{separating}.", "indistinguishable": [
+        return tie_text({"verdict_template": "Cannot be told apart{separating}.", "indistinguishable": [
             {"effects": ["rolling_resistance", "cohesion"], "separating_tests": ["inclined_plane (...)"],
              "predicted_difference": {"values": values, "runs": 4}}]})
 

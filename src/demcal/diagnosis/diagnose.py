@@ -19,6 +19,8 @@ Every number a verdict rests on is measured with real solver runs:
    "nothing" (the refitted baseline is within noise and no candidate is beyond it), "outside" (the
    misfit exceeds noise and no registered candidate explains it).
 
+The judging of 3-4 is verdict.py's; the Markdown, output.py's.
+
 Beyond noise: the chi2 reduction over the refitted baseline exceeds the 99 % point of chi-square with
 as many degrees of freedom as the effect has parameters, twice that number (AIC), and three standard
 deviations of the difference of two measured chi2 values (their seed noise), and the probes see the
@@ -30,7 +32,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from scipy.stats import chi2 as chi2_dist
 
 from ..errors import Problem, StudyInvalid
 from ..evaluation.elements import elements
@@ -42,22 +43,14 @@ from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
 from ..study import Study, TestDef, model_problems
-from .compare import trend_groups
-from .output import write_result
-from .probes import make_probe, moot_tests, probe_points, setting
-from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, chi2_noise_sd, correction, propose,
-                    score, unfinished)
+from .output import diagnosis_markdown, write_result
+from .probes import make_probe, probe_points, setting
+from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose, score,
+                    seed_noise, unfinished)
+from .verdict import analyse, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
-WITHIN_NOISE_Z = 3.0
-# the misfit is beyond noise when chi2 exceeds this quantile of chi-square (dof = elements - parameters): a
-# 95 % point alone calls one correct model in twenty incomplete, before the laboratory's model-form
-# differences (its tools, its packing, its post-processing) add their share
-WITHIN_NOISE_QUANTILE = 0.99
-# two candidates tie when their AIC differ by less than this many sd of their two refit chi2 values' seed
-# noise (or chi2(1) 95 %)
-TIE_Z = 3.0
 
 
 def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[list[str], dict[str, str]]:
@@ -83,23 +76,6 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
         else:
             chosen.append(name)
     return chosen, refused
-
-
-def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]:
-    """Geometries on the study's solvers whose declared responses differ between effects a and b, as
-    (geometry, why); those the study does not use yet first."""
-    solvers = {t.solver for t in study.tests.values()}
-    used = {t.geometry for t in study.tests.values()}
-    out = []
-    for name, g in GEOMETRIES.items():
-        if not solvers & set(g.solvers) or a in g.unsupported_effects or b in g.unsupported_effects:
-            continue
-        ra, rb = set(g.reveals.get(a, ())), set(g.reveals.get(b, ()))
-        if (ra or rb) and ra != rb:
-            only = sorted(ra - rb) or sorted(rb - ra)
-            who = a if ra - rb else b
-            out.append((name in used, name, f"{name} ({', '.join(only)} respond to {who} only; declared)"))
-    return [(name, text) for _, name, text in sorted(out)]
 
 
 def _separating_test(study: Study, geometry: str) -> TestDef:
@@ -186,7 +162,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
         _predicted_difference(evaluator, study, point, tie, rows, refit_seeds)
-    result["verdict"] = _tie_text(result)
+    result["verdict"] = tie_text(result)
     result.pop("verdict_template")
     for c in result["candidates"]:
         c["runs"] = {"probes": probe_runs[c["effect"]], "refit": next(h.runs for h in hypotheses
@@ -230,7 +206,7 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
     lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
     measured = np.array([e.measured for e in items])
     required = np.isfinite(r)
-    tau = _tau(sens)
+    tau = seed_noise(sens)
     chi2_start = float(np.sum(r[required] ** 2))  # the calibrated point: where every refit starts
     for k in range(ROUNDS + EXTRA_ROUNDS):
         active, proposals, points, centres = [], [], [], []
@@ -287,246 +263,3 @@ def _controls(evaluator: Evaluator, study: Study, point: dict[str, float], calib
         ev.failures = failures_of(runs)
         base.evaluations.append(ev)
         base.runs += distinct_runs(runs)
-
-
-def _tau(sens) -> np.ndarray:
-    """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
-    n = max((len(v) for v in sens.base_values.values()), default=1)
-    return sens.sim_std / math.sqrt(n) / sens.sigma
-
-
-def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndarray) -> list[dict]:
-    """Per trend group: the residual trend seen at the calibrated point (unit, sd) and the one the
-    candidate produces in its probes at `magnitude`; matches when it pushes against the seen one."""
-    out = []
-    resid = sens.mean - np.array([e.measured for e in items])
-    for g in groups:
-        a, b = g["order"][0], g["order"][-1]
-        seen = float(resid[b] - resid[a])
-        sd = float(math.hypot(sens.sigma[a], sens.sigma[b]))
-        shift = probe.at(magnitude) if probe is not None else np.zeros(len(items))
-        produced = float(shift[b] - shift[a])
-        se = probe.se_at(magnitude) if probe is not None else np.zeros(len(items))
-        produced_sd = float(math.hypot(se[a], se[b]))
-        significant = abs(seen) > 2.0 * sd
-        matches = (not significant) or (produced * seen < 0 and abs(produced) > 2.0 * produced_sd)
-        out.append({"condition": g["condition"], "observable": g["observable"], "unit": items[a].unit,
-                    "from": g["values"][0], "to": g["values"][-1], "seen": seen, "seen_sd": sd,
-                    "significant": bool(significant), "produced": produced, "produced_sd": produced_sd,
-                    "matches": bool(matches)})
-    return out
-
-
-def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
-    best = h.best
-    k = len(EFFECTS[h.name].off_values) if h.probe is not None else 0
-    chi2 = best.chi2 if best is not None else math.inf
-    return {"chi2_after": chi2, "error_after": math.sqrt(chi2 / n) if n and math.isfinite(chi2) else math.nan,
-            "max_abs_z_after": float(np.nanmax(np.abs(best.z))) if best is not None else math.nan,
-            "z_after": {e.name: float(z) for e, z in zip(items, best.z)} if best is not None else {},
-            "recalibrated": {u.name: u.actual(x) for u, x in zip(calibrated, best.coded)} if best is not None else {},
-            "rounds": [{"magnitude": ev.magnitude.tolist(),
-                        "predicted_chi2": None if ev.origin else ev.predicted_chi2, "chi2": ev.chi2,
-                        "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {})}
-                       for ev in h.evaluations],
-            "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
-
-
-def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items) -> dict:
-    r = sens.residual
-    finite = np.isfinite(r)
-    names = [e.name for e in items]
-    n, p = int(finite.sum()), len(calibrated)
-    tau = _tau(sens)
-    chi2_now = float(np.sum(r[finite] ** 2))
-    base = hypotheses[0]
-    base_row = _hypothesis_row(base, items, calibrated, n, p)
-    z0, chi2_0 = (base.best.z, base.best.chi2) if base_row["chi2_after"] < chi2_now else (r, chi2_now)
-    sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau)
-    converge_threshold = max(float(chi2_dist.ppf(0.99, max(p, 1))), 3.0 * math.hypot(sd_now, sd_0))
-    base_row.update({"chi2_now": chi2_now, "chi2_best": chi2_0, "improvement": chi2_now - chi2_0,
-                     "noise_threshold": converge_threshold,
-                     "converged": bool(chi2_now - chi2_0 <= converge_threshold)})
-    dof = max(1, n - p)
-    within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof)
-                        and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
-    failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
-    groups = trend_groups(study, items)
-    ranked = []
-    for h in hypotheses[1:]:
-        row = _hypothesis_row(h, items, calibrated, n, p)
-        best = h.best
-        found = best.magnitude if best is not None else np.zeros(len(h.probe.parameters))
-        # the trend the effect produces: where the refit put it, or at full magnitude when the refit left it off
-        magnitude = found if np.any(found > 0) else np.full(len(found), float(h.probe.magnitudes[-1]))
-        zc = best.z if best is not None else np.full(len(r), math.nan)
-        k = row["parameters_added"]
-        reduction = chi2_0 - row["chi2_after"]
-        own_sd = chi2_noise_sd(zc, tau)
-        noise_sd = math.hypot(sd_0, own_sd)
-        threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
-        seen = h.probe.seen(items)
-        trends = _trend_signatures(groups, items, sens, h.probe, magnitude)
-        beyond = bool(reduction > threshold and seen.any())
-        # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
-        # alone (the seed-noise bar asks whether anything is missing, not which)
-        plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
-        left = zc[np.isfinite(zc)]
-        within_after = bool(row["chi2_after"] <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, max(1, n - p - k))
-                            and np.all(np.abs(left) <= WITHIN_NOISE_Z))
-        row.update({
-            "effect": h.name, "physics": EFFECTS[h.name].physics,
-            "magnitude": {n: float(a) for n, a in zip(h.probe.parameters, found)},
-            "parameters": setting(h.name, found),
-            "fraction_explained": max(0.0, reduction) / chi2_0 if chi2_0 > 0 else 0.0,
-            "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
-            "chi2_own_noise_sd": own_sd,
-            "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
-            "matches_trends": all(t["matches"] for t in trends), "trends": trends,
-            "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
-            "not_run_on": sorted(moot_tests(study, h.name)),
-            "probe": {"magnitudes": h.probe.magnitudes.tolist(),
-                      "shift": {par: {names[i]: h.probe.shift[k, :, i].tolist() for i in range(len(names))}
-                                for k, par in enumerate(h.probe.parameters)},
-                      "se": {par: {names[i]: h.probe.se[k, :, i].tolist() for i in range(len(names))}
-                             for k, par in enumerate(h.probe.parameters)},
-                      "failures": h.probe.failures},
-            "fixes": [names[i] for i in range(len(names)) if names[i] in failing and np.isfinite(zc[i])
-                      and abs(zc[i]) <= 2.0]})
-        ranked.append(row)
-    # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
-    ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
-    ties = _ties(study, ranked, items)
-    kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
-    out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
-            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
-            "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
-            "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
-            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
-            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
-            "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
-            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
-                                         for j, u in enumerate(calibrated)}}
-    out["verdict"] = _tie_text(out)
-    return out
-
-
-def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
-    """The best candidate beyond noise that matches the trends, and every other candidate that matches
-    them, improves the fit plausibly (AIC and chi2_95 of its parameters: `plausible`) and lies within
-    noise of it: the data cannot tell them apart, whether or not the other clears the bar of "something
-    is missing" by itself."""
-    leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
-    if not leaders:
-        return []
-    best, out = leaders[0], []
-    for other in ranked:
-        if other is best or not (other["matches_trends"] and other["plausible"]):
-            continue
-        # the AIC gap (chi2 and 2 per parameter), against the seed noise of the two refit chi2 values alone:
-        # the baseline's noise enters each candidate's bar of "beyond noise", not their difference
-        gap = other["aic"] - best["aic"]
-        if gap < max(float(chi2_dist.ppf(0.95, 1)),
-                     TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"])):
-            za, zb = best["z_after"], other["z_after"]
-            diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
-            measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
-            out.append({"effects": [best["effect"], other["effect"]], "aic_gap": gap,
-                        "chi2_gap": other["chi2_after"] - best["chi2_after"],
-                        "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
-                        "moved_by_one_only": measured,
-                        "separating": separating_geometries(study, best["effect"], other["effect"])})
-            out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
-    return out
-
-
-def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: list[str],
-             baseline: dict) -> tuple[str, str]:
-    note = ""
-    if not baseline["converged"]:
-        note = (f" The calibration was not at a local optimum: refitting its own parameters lowered chi2 from "
-                f"{baseline['chi2_now']:.3g} to {baseline['chi2_best']:.3g} (real runs); the candidates were judged "
-                f"against that refit. Run `demcal calibrate` again to continue it.")
-    real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
-    wrong_trend = [c["effect"] for c in ranked if c["beyond_noise"] and not c["matches_trends"]]
-    trend_note = (f" {', '.join(wrong_trend)} would lower the error but pushes the trend across conditions the "
-                  "wrong way, so it is not the answer." if wrong_trend else "")
-    if not real:
-        if within_noise:
-            return "nothing", ("The misfit is within noise: nothing is missing (no candidate reduces the error "
-                               "beyond noise)." + trend_note + note)
-        return "outside", ("No candidate reduces the error beyond noise, although the misfit exceeds it"
-                           + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the "
-                           "tests' conditions, or the misfit needs an effect outside the registry." + trend_note + note)
-    best = real[0]
-    text = (f"Most likely missing: {best['effect']} (explains {best['fraction_explained']:.0%} of the misfit; "
-            f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
-            f"{baseline['chi2_best']:.3g} without it)")
-    if ties:
-        other = [e for t in ties for e in t["effects"] if e != best["effect"]]
-        text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
-                f"chi2 within noise of each other)")
-        return "indistinguishable", text + "{separating}." + trend_note + note
-    if not best["within_noise_after"]:
-        text += ("; it explains only part of the misfit: after it, "
-                 + ", ".join(f"{k} (z {v:+.1f})" for k, v in best["z_after"].items() if abs(v) > 2.0)
-                 + " still exceed noise, so more is missing or the tests' conditions differ")
-    return "missing", text + "." + trend_note + note
-
-
-def _tie_text(d: dict) -> str:
-    """The verdict with the separating test of each tie and the difference it would show."""
-    template = d["verdict_template"]
-    if "{separating}" not in template:
-        return template
-    parts = []
-    for t in d["indistinguishable"]:
-        if not t["separating_tests"]:
-            parts.append(f"no test in the library is declared to separate {' and '.join(t['effects'])}")
-            continue
-        diff = t.get("predicted_difference", {})
-        values = diff.get("values", {})
-        shown = "; ".join(f"{o} {v[t['effects'][0]]:.3g} vs {v[t['effects'][1]]:.3g} {v['unit']}"
-                          for o, v in values.items())
-        if shown and not any(v.get("separates", True) for v in values.values()):
-            shown = (f": at the two refitted points it gives {shown} (real runs, {diff['runs']}), no difference "
-                     "beyond its seed scatter: at these points it would not separate them either")
-        elif shown:
-            shown = f": at the two refitted points it gives {shown} (real runs, {diff['runs']})"
-        elif diff.get("failures"):
-            shown = f" (its runs at the refitted points failed: {'; '.join(diff['failures'])})"
-        parts.append(f"add {t['separating_tests'][0]}{shown}")
-    return template.replace("{separating}", "; " + "; ".join(parts))
-
-
-def diagnosis_markdown(d: dict) -> str:
-    b = d["baseline"]
-    lines = [f"# Diagnosis: {d['study']} (effects: {', '.join(d['effects']) or 'none'})", "",
-             f"**{d['verdict']}**", "",
-             f"Weighted error now {d['weighted_error_now']:.3g} (chi2 {d['chi2_now']:.3g}); the current parameters "
-             f"refitted with real runs: chi2 {b['chi2_best']:.3g} ({'converged' if b['converged'] else 'not converged'}"
-             f"); {'within' if d['within_noise'] else 'beyond'} noise.", "",
-             "| rank | effect | error after (real refit) | chi2 after | explains | beyond noise | matches trends | "
-             "AIC | fixes | magnitude | runs (probes + refit) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for k, c in enumerate(d["candidates"], 1):
-        runs = c.get("runs", {})
-        lines.append(f"| {k} | {c['effect']} | {c['error_after']:.3g} | {c['chi2_after']:.3g} | "
-                     f"{c['fraction_explained']:.0%} | {'yes' if c['beyond_noise'] else 'no'} | "
-                     f"{'yes' if c['matches_trends'] else 'no'} | {c['aic']:.3g} | {', '.join(c['fixes']) or '-'} | "
-                     f"{', '.join(f'{v:.2f}' for v in c['magnitude'].values())} | {runs.get('probes', 0)} + {runs.get('refit', 0)} |")
-    lines += ["", f"Baseline: AIC {b['aic']:.3g}, BIC {b['bic']:.3g}."]
-    trends = [(c["effect"], t) for c in d["candidates"] for t in c["trends"]]
-    if trends:
-        lines += ["", "## Trends across conditions (residual change, first to last, in the unit)", ""]
-        for effect, t in trends:
-            lines.append(f"- {effect}: {t['observable']} over {t['condition']} {t['from']:g} -> {t['to']:g}: seen "
-                         f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
-                         f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
-    for p in d["indistinguishable"]:
-        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (AIC gap {p['aic_gap']:.3g}, "
-                  f"chi2 gap {p['chi2_gap']:.3g}); "
-                  f"tests that would separate them: {'; '.join(p['separating_tests']) or 'none in the library'}"]
-    if d["refused"]:
-        lines += ["", "Not tried: " + "; ".join(f"{k} ({v})" for k, v in d["refused"].items())]
-    return "\n".join(lines) + "\n"

@@ -1,4 +1,4 @@
-"""Writing a diagnosis result: STUDY/diagnosis/<name>.json and .md."""
+"""Writing a diagnosis result: STUDY/diagnosis/<name>.json and .md, and the diagnosis as Markdown."""
 from __future__ import annotations
 
 from ..core.fileio import atomic_write, output_folder
@@ -11,3 +11,36 @@ def write_result(study: Study, name: str, data: dict, markdown_text: str) -> Non
     out = output_folder(study.outputs, "diagnosis")
     write_json(out, name, data)
     atomic_write(out / f"{name}.md", markdown_text)
+
+
+def diagnosis_markdown(d: dict) -> str:
+    b = d["baseline"]
+    lines = [f"# Diagnosis: {d['study']} (effects: {', '.join(d['effects']) or 'none'})", "",
+             f"**{d['verdict']}**", "",
+             f"Weighted error now {d['weighted_error_now']:.3g} (chi2 {d['chi2_now']:.3g}); the current parameters "
+             f"refitted with real runs: chi2 {b['chi2_best']:.3g} ({'converged' if b['converged'] else 'not converged'}"
+             f"); {'within' if d['within_noise'] else 'beyond'} noise.", "",
+             "| rank | effect | error after (real refit) | chi2 after | explains | beyond noise | matches trends | "
+             "AIC | fixes | magnitude | runs (probes + refit) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for k, c in enumerate(d["candidates"], 1):
+        runs = c.get("runs", {})
+        lines.append(f"| {k} | {c['effect']} | {c['error_after']:.3g} | {c['chi2_after']:.3g} | "
+                     f"{c['fraction_explained']:.0%} | {'yes' if c['beyond_noise'] else 'no'} | "
+                     f"{'yes' if c['matches_trends'] else 'no'} | {c['aic']:.3g} | {', '.join(c['fixes']) or '-'} | "
+                     f"{', '.join(f'{v:.2f}' for v in c['magnitude'].values())} | {runs.get('probes', 0)} + {runs.get('refit', 0)} |")
+    lines += ["", f"Baseline: AIC {b['aic']:.3g}, BIC {b['bic']:.3g}."]
+    trends = [(c["effect"], t) for c in d["candidates"] for t in c["trends"]]
+    if trends:
+        lines += ["", "## Trends across conditions (residual change, first to last, in the unit)", ""]
+        for effect, t in trends:
+            lines.append(f"- {effect}: {t['observable']} over {t['condition']} {t['from']:g} -> {t['to']:g}: seen "
+                         f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
+                         f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
+    for p in d["indistinguishable"]:
+        lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (AIC gap {p['aic_gap']:.3g}, "
+                  f"chi2 gap {p['chi2_gap']:.3g}); "
+                  f"tests that would separate them: {'; '.join(p['separating_tests']) or 'none in the library'}"]
+    if d["refused"]:
+        lines += ["", "Not tried: " + "; ".join(f"{k} ({v})" for k, v in d["refused"].items())]
+    return "\n".join(lines) + "\n"

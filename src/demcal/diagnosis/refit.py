@@ -191,3 +191,9 @@ def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -
         return False
     margin = max(float(chi2_dist.ppf(0.99, 1)), 3.0 * chi2_noise_sd(best.z, tau))
     return best.chi2 - proposal.predicted_chi2 > margin
+
+
+def seed_noise(sens) -> np.ndarray:
+    """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
+    n = max((len(v) for v in sens.base_values.values()), default=1)
+    return sens.sim_std / math.sqrt(n) / sens.sigma
