@@ -5,7 +5,7 @@ heap_lab.py: another deck, a mesh plate with another rolling-friction model, sjk
 demcal has sjkr, fixed settling times, photographs from three directions), committed with the command
 lines that made them and the truth in a separate file. These are the benchmark's fast cases:
 
-- cohesive powder: two repose heaps (120 and 400 spheres) of a material with cohesion, which acts only
+- cohesive powder: two repose heaps (300 and 1500 spheres) of a material with cohesion, which acts only
   above a threshold (a quarter of the range does almost nothing). The model starts without it.
   `diagnose` must rank cohesion first, beyond noise and matching the trends; two heaps alone may not
   tell cohesion from rolling resistance, so "cannot be told apart" is accepted when it names the test
@@ -54,7 +54,7 @@ def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_fall
     run_json("calibrate", str(study))
     before = run_json("compare", str(study), "--replicates", "2")
     z_before = {e["element"]: e["z"] for e in before["elements"]}
-    # the laboratory's own replicate scatter of these small heaps (std about 3 deg over 3 heaps) caps z
+    # a cohesive heap's flanks are ragged: the laboratory's 5 small heaps scatter by about 5 deg, which caps z
     assert max(abs(z) for z in z_before.values()) > 2, z_before
 
     diagnosis = run_json("diagnose", str(study), "--replicates", "2")
