@@ -242,3 +242,21 @@ def test_a_second_study_file_shares_the_store_and_keeps_its_outputs_apart(repose
     with pytest.raises(StudyInvalid) as err:
         load(repose_study / "surrogate.toml")
     assert "surrogate.toml" in str(err.value)
+
+
+def test_each_calibration_method_has_one_entry_and_one_engine(tmp_path):
+    """A method is declared once at the study floor (its settings) and has exactly one engine that reads
+    only its own sub-table; a study's bad setting is reported with the method's allowed values."""
+    from demcal.calibrate.registry import ENGINES
+    from demcal.study.methods import METHODS
+    assert set(ENGINES) == set(METHODS)
+    for name, engine in ENGINES.items():
+        assert engine.settings is METHODS[name]
+        assert engine.config_key in ("", *METHODS[name].tables)
+    text = REPOSE_STUDY + '\n[calibration]\nmethod = "least_squares"\ntargets = ["repose.angle_of_repose_deg"]\n' \
+        '[calibration.least_squares]\nmax_iterations = 0\n[calibration.optuna]\nsampler = "annealing"\n'
+    problems = problems_for(tmp_path, text)
+    assert_field(problems, "calibration.least_squares.max_iterations", "1", "100")
+    assert_field(problems, "calibration.optuna.sampler", "tpe", "cmaes")
+    text = REPOSE_STUDY + '\n[calibration]\nmethod = "simplex"\ntargets = ["repose.angle_of_repose_deg"]\n'
+    assert_field(problems_for(tmp_path / "m", text), "calibration.method", *METHODS)

@@ -31,13 +31,15 @@ from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
-from .method import CalibrationMethod
+from ..study.methods import LEAST_SQUARES
+from .method import CalibrationMethod, value_lines
 
 MIN_TRUST = 0.02
 
 
 @dataclass
 class LeastSquaresCalibration(CalibrationMethod):
+    settings = LEAST_SQUARES
     config_key = "least_squares"
 
     def __post_init__(self):
@@ -47,6 +49,16 @@ class LeastSquaresCalibration(CalibrationMethod):
 
     def _unknowns(self, values: dict[str, float]):
         return [calibrated_unknown(self.study, n, values[n], self.cfg["step"]) for n in self.config.factors]
+
+    @staticmethod
+    def describe(summary: dict) -> list[str]:
+        lines = [f"calibration of {summary['study']} (least squares): targets {', '.join(summary['targets'])}",
+                 f"  {summary['iterations']} iteration(s); stopped: {summary['stopped']}"]
+        if "predicted_chi2_next" in summary:
+            lines.append(f"  chi2 {summary['chi2']:.4g}; the linear model's next step would reach "
+                         f"{summary['predicted_chi2_next']:.4g} (sensitivities measured "
+                         f"{summary['jacobian_measurements']}x, Broyden-updated {summary['broyden_updates']}x)")
+        return lines + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:
         seeds = list(range(1, self.config.replicates + 1))

@@ -1,6 +1,7 @@
 """The contract of a calibration method (`[calibration] method = ...`), as Optuna's samplers have one.
 
-A method is constructed from a validated study (and how many solver runs may run at once), reads its
+A method's settings are declared at the study floor (study/methods.py: its entry, named by `settings`);
+its engine is listed once in calibrate/registry.py. A method is constructed from a validated study (and how many solver runs may run at once), reads its
 own sub-table of [calibration] (`config_key`), writes its tables to STUDY/calibration/ (of the current
 model version), and `run(until)` returns a summary with at least: `parameters` (every parameter's
 value), `calibrated` (the calibrated ones), `verification` (per target: measured, simulated, z,
@@ -11,8 +12,10 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from ..study import Study
+from ..study.methods import MethodSettings
 
 
 @dataclass
@@ -21,13 +24,24 @@ class CalibrationMethod(ABC):
     workers: int | None = None
     quiet: bool = False
     notes: list[str] = field(default_factory=list)
-    config_key = ""  # the method's sub-table of [calibration]
+    settings: ClassVar[MethodSettings]  # what it reads from [calibration] (study/methods.py)
+    config_key: ClassVar[str] = ""  # its own sub-table of [calibration], read into self.cfg
 
     def __post_init__(self):
         self.config = self.study.calibration
-        self.cfg = getattr(self.config, self.config_key) if self.config_key else {}
+        self.cfg = self.config.table(self.config_key) if self.config_key else {}
         self.out = self.study.outputs / "calibration"
 
     @abstractmethod
     def run(self, until: str = "verify") -> dict:
         """Calibrate; stop after stage `until` where the method has stages."""
+
+    @staticmethod
+    @abstractmethod
+    def describe(summary: dict) -> list[str]:
+        """The summary's method-specific lines for a terminal (the verification and runs follow)."""
+
+
+def value_lines(summary: dict) -> list[str]:
+    """One line per calibrated parameter, as every method's terminal summary shows them."""
+    return [f"    {name:32s} {value:12.5g}" for name, value in summary["calibrated"].items()]

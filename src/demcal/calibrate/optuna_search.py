@@ -28,7 +28,8 @@ from ..evaluation import objectives
 from ..evaluation.evaluator import Evaluator
 from ..evaluation.seeds import comparison_seeds
 from ..study import CurveMeasurement, ScalarMeasurement
-from .method import CalibrationMethod
+from ..study.methods import OPTUNA
+from .method import CalibrationMethod, value_lines
 
 
 def _sampler(name: str, seed: int):
@@ -52,7 +53,7 @@ def _sampler(name: str, seed: int):
 
 def storage_url(study) -> str:
     """The study's Optuna storage: [calibration.optuna] storage, or SQLite in its calibration folder."""
-    configured = study.calibration.optuna["storage"] if study.calibration else ""
+    configured = study.calibration.table("optuna")["storage"] if study.calibration else ""
     return configured or f"sqlite:///{(study.outputs / 'calibration' / 'optuna.db').resolve()}"
 
 
@@ -89,6 +90,7 @@ def open_storage(url: str):
 
 @dataclass
 class OptunaCalibration(CalibrationMethod):
+    settings = OPTUNA
     config_key = "optuna"
 
     def __post_init__(self):
@@ -132,6 +134,14 @@ class OptunaCalibration(CalibrationMethod):
         return raw, scaled
 
     # --- the loop -----------------------------------------------------------------------------------
+    @staticmethod
+    def describe(summary: dict) -> list[str]:
+        return [f"calibration of {summary['study']} (optuna, {summary['sampler']}): targets "
+                f"{', '.join(summary['targets'])}",
+                f"  {summary['trials']} trial(s), {summary['failed_trials']} failed; stopped: {summary['stopped']}; "
+                f"best trial {summary['best_trial']} (objective {summary['objective']:.4g}); storage "
+                f"{summary['storage']}"] + value_lines(summary)
+
     def run(self, until: str = "verify") -> dict:
         import optuna
         from optuna.distributions import FloatDistribution

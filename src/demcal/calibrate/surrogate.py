@@ -30,8 +30,9 @@ from ..errors import Problem, StudyInvalid
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator, values_by_element
 from ..evaluation.seeds import comparison_seeds
+from ..study.methods import SURROGATE
 from . import designs
-from .method import CalibrationMethod
+from .method import CalibrationMethod, value_lines
 
 CV_FOLDS = 5
 RESTARTS = 3  # seeded L-BFGS starts per hidden size
@@ -88,6 +89,7 @@ def search(model, measured: np.ndarray, std: np.ndarray, n_inputs: int, seed: in
 
 @dataclass
 class SurrogateCalibration(CalibrationMethod):
+    settings = SURROGATE
     config_key = "surrogate"
 
     def __post_init__(self):
@@ -155,6 +157,15 @@ class SurrogateCalibration(CalibrationMethod):
                                         f"the store holds {len(unique)} distinct points of this model inside the "
                                         "ranges: too few to train on", "latin_hypercube or central_composite")])
         return np.array(unique)
+
+    @staticmethod
+    def describe(summary: dict) -> list[str]:
+        return [f"calibration of {summary['study']} (surrogate, {summary['design']} design): targets "
+                f"{', '.join(summary['targets'])}",
+                f"  {summary['rounds']} round(s); stopped: {summary['stopped']}; network hidden size "
+                f"{summary['hidden_size']}; R train/test " + ", ".join(
+                    f"{n} {summary['r_train'][n]:.3f}/{summary['r_test'][n]:.3f}" for n in summary["r_train"])
+                ] + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:
         seeds = list(range(1, self.config.replicates + 1))

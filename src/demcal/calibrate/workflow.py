@@ -17,10 +17,11 @@ from ..core.fileio import atomic_write, output_folder
 from ..core.tables import write_json, write_table
 from ..evaluation.evaluator import Evaluator, RunCount
 from ..evaluation.seeds import comparison_seeds
-from ..study import Study
+from ..study.methods import DOE
 from . import ascent as climb
 from . import designs
 from .anova import analyze, reduce
+from .method import CalibrationMethod
 from .solve import solve
 
 STAGES = ("screen", "ascent", "rsm", "verify")
@@ -31,17 +32,14 @@ def target_name(target: tuple[str, str]) -> str:
 
 
 @dataclass
-class Calibration:
-    study: Study
-    workers: int | None = None
-    quiet: bool = False
+class Calibration(CalibrationMethod):
+    """`method = "doe"`: the papers' chain, screen -> ascent -> rsm -> verify."""
+    settings = DOE
     runs: dict[str, RunCount] = field(default_factory=dict)  # per stage
     points: dict[str, int] = field(default_factory=dict)  # per stage
-    notes: list[str] = field(default_factory=list)
 
     def __post_init__(self):
-        self.config = self.study.calibration
-        self.out = self.study.outputs / "calibration"
+        super().__post_init__()
         self.targets = list(self.config.targets)
         self.measured = [self.study.tests[t].measurements[o] for t, o in self.targets]
         settings = self.study.parameters
@@ -99,7 +97,7 @@ class Calibration:
 
     # --- stages ---------------------------------------------------------------------------------
     def screen(self) -> dict:
-        cfg = self.config.screening
+        cfg = self.config.table("screening")
         design = designs.build(cfg["design"], self.factors, runs=cfg["runs"] or None, centre=cfg["centre"],
                                generators=cfg["generators"])
         names = [f.name for f in self.factors]
@@ -134,7 +132,7 @@ class Calibration:
         return out
 
     def ascent(self, screened: dict) -> dict:
-        cfg = self.config.ascent
+        cfg = self.config.table("ascent")
         names = [f.name for f in self.factors]
         moving = screened["significant"]
         coefs = [screened["analyses"][n].coefficients_coded for n in self._names()]
@@ -185,7 +183,7 @@ class Calibration:
                 "bracket": bracket, "best_point": self._point(self.factors, dict(zip(names, coded_points[best])))}
 
     def rsm(self, climbed: dict) -> dict:
-        cfg = self.config.rsm
+        cfg = self.config.table("rsm")
         factors = climbed["bracket"]
         names = [f.name for f in factors]
         held = {f.name: v for f, v in ((f, climbed["best_point"][f.name]) for f in self.factors)
@@ -257,6 +255,26 @@ class Calibration:
         write_table(self.out, "verification", pd.DataFrame([{"target": n, **v} for n, v in out.items()]),
                     "Verification at the chosen point (seeds differ from the design runs)")
         return out
+
+    @staticmethod
+    def describe(summary: dict) -> list[str]:
+        screen = summary["screen"]
+        lines = [f"calibration of {summary['study']}: targets {', '.join(summary['targets'])}",
+                 f"  screen ({screen['design']}): significant {', '.join(screen['significant'])}"]
+        if "ascent" in summary:
+            a = summary["ascent"]
+            lines.append(f"  ascent: best at step {a['best_step']} of {a['steps_run']} run, relative error "
+                         f"{a['best_relative_error']:.3%}; bracket "
+                         + ", ".join(f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in a["bracket"].items()))
+        if "rsm" in summary:
+            r = summary["rsm"]
+            lines.append(f"  rsm: target {'met' if r['met'] else 'NOT met'} on {r['solutions']} distinct "
+                         f"solution(s); chosen {r['rule']}")
+            for name, value in summary["calibrated"].items():
+                lo, hi = r["solution_ranges"].get(name, (value, value))
+                lines.append(f"    {name:32s} {value:12.5g}   (solutions span {lo:.4g}..{hi:.4g})")
+            lines += [f"    predicted {name}: {value:.5g}" for name, value in r["predicted"].items()]
+        return lines
 
     def run(self, until: str = "verify") -> dict:
         summary: dict = {"study": self.study.name, "targets": self._names(),

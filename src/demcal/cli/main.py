@@ -59,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
             p.add_argument("--timeout", type=float, help="seconds before the solver is killed (default: the test's)")
 
-    p = study_command("calibrate", "calibrate the study ([calibration] method: doe chain or least_squares)",
-                      cmd_calibrate)
+    p = study_command("calibrate", "calibrate the study ([calibration] method: doe chain, least_squares, optuna "
+                      "or surrogate)", cmd_calibrate)
     p.add_argument("--stage", choices=("screen", "ascent", "rsm", "verify"), default="verify",
                    help="stop after this stage (default: verify, the whole chain)")
     p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")

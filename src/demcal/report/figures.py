@@ -154,7 +154,7 @@ def zscore_figure(record: StudyRecord, folder: Path) -> list[Figure]:
 def pareto_figures(record: StudyRecord, folder: Path) -> list[Figure]:
     """Screening: standardised effects |t| = |coefficient| / std error, sorted, with the t limit at alpha."""
     out = []
-    alpha = record.study.calibration.screening.get("alpha", 0.1) if record.study.calibration else 0.1
+    alpha = record.study.calibration.table("screening")["alpha"] if record.study.calibration else 0.1
     for target, anova in record.anovas("screen").items():
         terms = [t for t in anova.get("terms", []) if t.get("std_error")]
         if not terms:

@@ -78,22 +78,21 @@ class Checker:
 
 
 
-def parse_subtable(ck: Checker, table: dict, key: str, defaults: dict, rules: dict) -> dict:
-    """A sub-table of [calibration] with defaults; rules: key -> (kind, arg)."""
+def parse_subtable(ck: Checker, table: dict, key: str, settings: dict) -> dict:
+    """A sub-table of [calibration] with defaults; settings: key -> Setting (study/methods.py)."""
     given = ck.table(table.get(key, {}), f"calibration.{key}") or {}
-    ck.keys(given, f"calibration.{key}", defaults)
-    out = dict(defaults)
+    ck.keys(given, f"calibration.{key}", settings)
+    out = {name: s.default for name, s in settings.items()}
     for name, value in given.items():
-        if name not in rules:
+        if name not in settings:
             continue
-        kind, arg = rules[name]
-        at = f"calibration.{key}.{name}"
-        if kind == "choice":
-            checked = ck.choice(value, at, arg)
-        elif kind == "string":
+        s, at = settings[name], f"calibration.{key}.{name}"
+        if s.kind == "choice":
+            checked = ck.choice(value, at, s.allowed)
+        elif s.kind == "string":
             checked = ck.string(value, at)
         else:
-            checked = ck.number(value, at, arg, integer=(kind == "int"))
+            checked = ck.number(value, at, s.allowed, integer=(s.kind == "int"))
         if checked is not None:
             out[name] = checked
     return out

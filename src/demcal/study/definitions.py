@@ -114,49 +114,20 @@ class TestDef:
 
 @dataclass(frozen=True)
 class CalibrationConfig:
-    """[calibration]: the papers' chain, screen -> ascent -> rsm -> verify."""
+    """[calibration]: the method, its targets and factors, the batch settings, every method's sub-tables."""
 
-    method: str = "doe"  # doe (the papers' chain) or least_squares (local, finite-difference Levenberg-Marquardt)
+    method: str = "doe"  # an entry of study/methods.py: doe (the papers' chain), least_squares, optuna, surrogate
     targets: tuple[tuple[str, str], ...] = ()  # (test, observable) with scalar measurements
     factors: tuple[str, ...] = ()  # calibrated parameters to screen (default: all with a range)
     replicates: int = 1  # seeds per design point
     verify_replicates: int = 3
     workers: int = 0  # 0 = one per core
-    screening: dict = field(default_factory=lambda: {"design": "plackett_burman", "runs": 0, "centre": 1,
-                                                      "alpha": 0.1, "generators": ""})
-    ascent: dict = field(default_factory=lambda: {"step": 0.5, "max_steps": 6})
-    rsm: dict = field(default_factory=lambda: {"design": "box_behnken", "face": "face_centred", "centre": 3,
-                                               "alpha": 0.05, "model": "quadratic"})
     max_failed_fraction: float = 0.5  # more failed runs than this in one batch stop the calibration
-    least_squares: dict = field(default_factory=lambda: {"step": 0.2, "trust": 0.5, "max_iterations": 20,
-                                                         "tolerance_z": 1.0, "max_runs": 400})
-    optuna: dict = field(default_factory=lambda: {"sampler": "tpe", "seed": 0, "trials": 50, "storage": "",
-                                                  "curve_objective": "rmse", "w1": 300.0, "w2": 10.0,
-                                                  "tolerance_z": 1.0, "max_runs": 2000, "patience": 0,
-                                                  "seed_trials": 0})
-    surrogate: dict = field(default_factory=lambda: {"design": "latin_hypercube", "samples": 30, "centre": 3,
-                                                     "seed": 0, "iterations": 3, "tolerance_z": 1.0})
+    tables: dict = field(default_factory=dict)  # sub-table of [calibration] -> its settings (study/methods.py)
 
-
-
-CALIBRATION_METHODS = ("doe", "least_squares", "optuna", "surrogate")
-
-
-
-OPTUNA_SAMPLERS = ("tpe", "cmaes", "gp", "random", "qmc")
-
-
-
-SCREENING_DESIGNS = ("plackett_burman", "full_factorial", "fractional_factorial")
-
-
-
-RSM_DESIGNS = ("box_behnken", "central_composite")
-
-
-
-CCD_FACES = ("face_centred", "inscribed", "circumscribed")
-
+    def table(self, key: str) -> dict:
+        """The settings of one sub-table ("screening", "least_squares", ...), defaults filled in."""
+        return self.tables[key]
 
 
 @dataclass
