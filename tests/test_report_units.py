@@ -41,7 +41,7 @@ def test_page_is_one_file_without_outside_references():
 def test_parameter_importances_are_reproducible_and_rank_what_matters():
     import numpy as np
     import optuna
-    from demcal.report.figures import IMPORTANCE_SEEDS, parameter_importances
+    from demcal.report.calibration_figures import IMPORTANCE_SEEDS, parameter_importances
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=4))
     study.optimize(lambda t: (t.suggest_float("matters", 0, 1) - 0.3) ** 2 + 1e-4 * t.suggest_float("barely", 0, 1),

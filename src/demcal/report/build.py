@@ -12,6 +12,7 @@ from ..core.fileio import atomic_write, output_folder
 from ..core.tables import markdown
 from ..study import Study
 from ..versions import ladder_row
+from . import calibration_figures as cf
 from . import figures as fg
 from . import tables as tb
 from .collect import StudyRecord, collect
@@ -95,14 +96,14 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
 
     # --- DoE chain
     s = Section("Screening and steepest ascent")
-    w.figs(s, fg.pareto_figures(record, folder) + fg.ascent_figure(record, folder))
+    w.figs(s, cf.pareto_figures(record, folder) + cf.ascent_figure(record, folder))
     for target, anova in record.anovas("screen").items():
         w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
     w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
     if s.parts:
         sections.append(s)
     s = Section("Response surface")
-    w.figs(s, fg.rsm_figures(record, folder))
+    w.figs(s, cf.rsm_figures(record, folder))
     for target, anova in record.anovas("rsm").items():
         w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
                 tb.anova_table(anova), "; ".join(anova.get("notes", [])))
@@ -112,7 +113,7 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
 
     # --- optimisation
     s = Section("Optimisation")
-    w.figs(s, fg.optimisation_figures(record, folder) + fg.surrogate_figure(record, folder))
+    w.figs(s, cf.optimisation_figures(record, folder) + cf.surrogate_figure(record, folder))
     trials = record.table("optuna_trials")
     if trials is not None and "objective" in trials:
         w.table(s, "best_trials", "The ten best trials", trials.sort_values("objective").head(10))
