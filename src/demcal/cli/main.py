@@ -24,20 +24,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--allow-large", action="store_true",
                         help="run specimens estimated to need more than half of this machine's memory")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in (_study_commands, _calibration_commands, _diagnosis_commands, _runs_commands, _doe_commands):
+        group(sub)
+    sub.add_parser("geometries", help="list test geometries with conditions and responses").set_defaults(
+        func=cmd_geometries)
+    sub.add_parser("effects", help="list contact laws and physical effects with parameters").set_defaults(
+        func=cmd_effects)
+    return parser
 
-    def study_command(name: str, help_: str, func):
-        p = sub.add_parser(name, help=help_, description=help_)
-        p.add_argument("study", metavar="STUDY", help="study folder (holding study.toml) or the study.toml file")
-        p.set_defaults(func=func)
-        if name in RUNNING_COMMANDS:
-            p.add_argument("--executor", choices=("local", "dask"), default="local",
-                           help="where solver runs execute: this machine (default) or a Dask cluster")
-            p.add_argument("--scheduler", metavar="ADDRESS",
-                           help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a "
-                                "LocalCluster on 127.0.0.1, one single-threaded worker per --workers)")
-            p.add_argument("--verbose", action="store_true", help="one line per completed run on stderr")
-        return p
 
+def study_command(sub, name: str, help_: str, func) -> argparse.ArgumentParser:
+    """A command on one study: STUDY, and the executor options for the commands that run solvers."""
+    p = sub.add_parser(name, help=help_, description=help_)
+    p.add_argument("study", metavar="STUDY", help="study folder (holding study.toml) or the study.toml file")
+    p.set_defaults(func=func)
+    if name in RUNNING_COMMANDS:
+        p.add_argument("--executor", choices=("local", "dask"), default="local",
+                       help="where solver runs execute: this machine (default) or a Dask cluster")
+        p.add_argument("--scheduler", metavar="ADDRESS",
+                       help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a "
+                            "LocalCluster on 127.0.0.1, one single-threaded worker per --workers)")
+        p.add_argument("--verbose", action="store_true", help="one line per completed run on stderr")
+    return p
+
+
+def _study_commands(sub) -> None:
     p = sub.add_parser("init", help="write a commented, valid study to fill in",
                        description="Write a commented, valid study.toml into DIR for one geometry and solver.")
     p.add_argument("dir", metavar="DIR")
@@ -45,10 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--solver", required=True, help="liggghts or yade")
     p.set_defaults(func=cmd_init)
 
-    study_command("validate", "check a study file; report every problem with its field", cmd_validate)
+    study_command(sub, "validate", "check a study file; report every problem with its field", cmd_validate)
     for name, help_, func in (("render", "write the deck/script of one test for reading or editing", cmd_render),
                               ("run", "run one test (or reuse its cached run) and print the responses", cmd_run)):
-        p = study_command(name, help_, func)
+        p = study_command(sub, name, help_, func)
         p.add_argument("--test", required=True, help="test name from the study")
         p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
                        help="override a parameter (repeatable)")
@@ -59,7 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
             p.add_argument("--timeout", type=float, help="seconds before the solver is killed (default: the test's)")
 
-    p = study_command("calibrate", "calibrate the study ([calibration] method: doe chain, least_squares, optuna "
+
+def _calibration_commands(sub) -> None:
+    p = study_command(sub, "calibrate", "calibrate the study ([calibration] method: doe chain, least_squares, optuna "
                       "or surrogate)", cmd_calibrate)
     p.add_argument("--stage", choices=("screen", "ascent", "rsm", "verify"), default="verify",
                    help="stop after this stage (default: verify, the whole chain)")
@@ -67,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+
+def _diagnosis_commands(sub) -> None:
     for name, help_, func in (
             ("compare", "the calibrated model on every test: measured vs simulated, z-scores, where it fails",
              cmd_compare),
@@ -75,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
             ("ladder", "every model version with its errors, AIC/BIC and solver runs", cmd_ladder),
             ("uncertainty", "std and correlation of the calibrated parameters; flags those the data cannot identify",
              cmd_uncertainty)):
-        p = study_command(name, help_, func)
+        p = study_command(sub, name, help_, func)
         p.add_argument("--replicates", type=int, default=3, help="seeds per test (default 3; at least 2)")
         p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
         p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -83,31 +98,33 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "diagnose":
             p.add_argument("--candidates", help="comma-separated effects to try (default: every effect the "
                                                 "study's tests can run)")
-    p = study_command("report", "write a self-contained HTML report (figures, tables, 3-D renders, VTK) of "
+    p = study_command(sub, "report", "write a self-contained HTML report (figures, tables, 3-D renders, VTK) of "
                                 "whatever the study has done", cmd_report)
     p.add_argument("--no-runs", action="store_true",
                    help="only what is on disk: no comparison runs (a version without one is shown without curves)")
     p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
     p.add_argument("--json", action="store_true", help="print the written files as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p = study_command("add-effect", "switch an effect on as a new model version (the previous one is kept)",
+    p = study_command(sub, "add-effect", "switch an effect on as a new model version (the previous one is kept)",
                       cmd_add_effect)
     p.add_argument("effect", metavar="EFFECT", help="see `demcal effects`")
     p.add_argument("--range", action="append", metavar="[NAME=]LOW,HIGH",
                    help="calibration range of the effect's parameter (repeatable; default: the registry's)")
 
-    p = study_command("runs", "list the study's stored runs (key, test, state, seed, wall time, parameters)",
+
+def _runs_commands(sub) -> None:
+    p = study_command(sub, "runs", "list the study's stored runs (key, test, state, seed, wall time, parameters)",
                       cmd_runs)
     p.add_argument("--test", help="only the runs of this test")
     p.add_argument("--where", action="append", metavar="NAME=VALUE", default=[],
                    help="only runs with this parameter value (repeatable)")
     p.add_argument("--failed", action="store_true", help="only runs that failed, are unfinished or damaged")
     p.add_argument("--json", action="store_true", help="print the rows as one JSON list")
-    p = study_command("show", "one stored run: its spec, responses and files", cmd_show)
+    p = study_command(sub, "show", "one stored run: its spec, responses and files", cmd_show)
     p.add_argument("key", metavar="KEY", help="a run key (see `demcal runs`)")
     p.add_argument("--json", action="store_true", help="print the run as one JSON object")
 
-    p = study_command("batch", "run every row of a parameter table on the study's tests; write a results table",
+    p = study_command(sub, "batch", "run every row of a parameter table on the study's tests; write a results table",
                       cmd_batch)
     p.add_argument("--table", required=True, metavar="POINTS.csv", help="header: parameter names; one point per row")
     p.add_argument("--test", action="append", help="test name (repeatable; default: every test)")
@@ -116,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results CSV (default STUDY/batch/<table>-results.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+
+def _doe_commands(sub) -> None:
     doe = sub.add_parser("doe", help="designs and ANOVA on tables made elsewhere").add_subparsers(
         dest="doe_command", required=True, metavar="DOE_COMMAND")
     p = doe.add_parser("design", help="write a design table (coded and actual columns)")
@@ -141,12 +160,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reduce", type=float, metavar="ALPHA", help="backward elimination at this alpha (hierarchical)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_doe_analyze)
-
-    sub.add_parser("geometries", help="list test geometries with conditions and responses").set_defaults(
-        func=cmd_geometries)
-    sub.add_parser("effects", help="list contact laws and physical effects with parameters").set_defaults(
-        func=cmd_effects)
-    return parser
 
 
 def _terminate(signum, frame):  # SIGTERM (a kill, a batch system) behaves like Ctrl-C
