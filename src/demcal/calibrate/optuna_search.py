@@ -149,6 +149,46 @@ class OptunaCalibration(CalibrationMethod):
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         output_folder(self.study.outputs, "calibration")
         url = storage_url(self.study)
+        ostudy = self._open_study(url)
+        settings = self.study.parameters
+        space = {n: FloatDistribution(settings[n].low, settings[n].high, log=settings[n].log)
+                 for n in self.config.factors}
+        base = self.study.start_values()
+        width = max(1, self.workers or self.evaluator_width())
+        while (stop := self._stop_reason(ostudy)) is None:
+            done = sum(1 for t in ostudy.trials if t.state in (TrialState.COMPLETE, TrialState.FAIL))
+            self._run_trials(ostudy, [ostudy.ask(space) for _ in range(min(width, self.cfg["trials"] - done))], base)
+        completed = [t for t in ostudy.trials if t.state == TrialState.COMPLETE]
+        history = pd.DataFrame([{"trial": t.number, "state": t.state.name, **t.params,
+                                 "objective": t.value, **t.user_attrs.get("components", {}),
+                                 "failure": t.user_attrs.get("failure", "")} for t in ostudy.trials])
+        write_table(self.out, "optuna_trials", history, f"Optuna trials ({self.cfg['sampler']}, storage {url}); "
+                    f"stopped: {stop}")
+        if not completed:
+            raise StudyInvalid([Problem(str(self.study.file), "calibration", "every Optuna trial failed: see "
+                                        f"{self.out / 'optuna_trials.md'}")])
+        best = ostudy.best_trial
+        values = {**base, **best.params}
+        summary = {"study": self.study.name, "method": "optuna", "sampler": self.cfg["sampler"], "storage": url,
+                   "optuna_study": ostudy.study_name, "targets": [f"{t}.{o}" for t, o, _ in self.targets],
+                   "factors": list(self.config.factors), "trials": len(ostudy.trials),
+                   "failed_trials": sum(1 for t in ostudy.trials if t.state == TrialState.FAIL),
+                   "stopped": stop, "best_trial": best.number, "objective": best.value,
+                   "components": best.user_attrs.get("components", {}), "parameters": values,
+                   "calibrated": dict(best.params), "runs": {"trials": vars(self.evaluator.count).copy()}}
+        if until == "verify":
+            summary["verification"] = self.verify(values)
+            total = vars(self.evaluator.count)
+            summary["runs"]["verify"] = {k: total[k] - summary["runs"]["trials"][k] for k in total}
+        summary["notes"] = self.notes
+        write_json(self.out, "summary", summary)
+        return summary
+
+    def _open_study(self, url: str):
+        """The study's Optuna study, resumed: trials a killed run left RUNNING are failed and enqueued
+        again; a new one gets its Sobol seed trials."""
+        import optuna
+        from optuna.trial import TrialState
         name = optuna_study_name(self.study)
         storage = open_storage(url)
         existing = len(optuna.create_study(study_name=name, storage=storage, load_if_exists=True,
@@ -168,76 +208,49 @@ class OptunaCalibration(CalibrationMethod):
                 self.cfg["seed_trials"])
             for row in sample:
                 ostudy.enqueue_trial({n: self._from_unit(n, u) for n, u in zip(self.config.factors, row)})
-        settings = self.study.parameters
-        space = {n: FloatDistribution(settings[n].low, settings[n].high, log=settings[n].log)
-                 for n in self.config.factors}
+        return ostudy
+
+    def _stop_reason(self, ostudy) -> str | None:
+        """Which stopping rule ends the search now (None: go on); too many failed trials raise."""
+        from optuna.trial import TrialState
+        done = [t for t in ostudy.trials if t.state in (TrialState.COMPLETE, TrialState.FAIL)]
+        completed = [t for t in done if t.state == TrialState.COMPLETE]
+        if len(done) >= self.cfg["trials"]:
+            return f"trials ({self.cfg['trials']}) done"
+        if completed and all(abs(v) <= self.cfg["tolerance_z"]
+                             for k, v in ostudy.best_trial.user_attrs.get("scaled", {}).items()):
+            return f"every target within {self.cfg['tolerance_z']:g} measurement std(s)"
+        failed = len(done) - len(completed)
+        if len(done) >= 10 and failed > self.config.max_failed_fraction * len(done):
+            from ..runs.batch import TooManyFailures
+            reasons = sorted({t.user_attrs.get("failure", "") for t in done if t.state == TrialState.FAIL})
+            raise TooManyFailures(f"optuna: {failed} of {len(done)} trials failed (limit "
+                                  f"{self.config.max_failed_fraction:.0%}, [calibration] max_failed_fraction): "
+                                  + "; ".join(reasons)[:500])
+        if self.evaluator.count.runs >= self.cfg["max_runs"]:
+            return f"run budget spent ({self.evaluator.count.runs} runs; max_runs {self.cfg['max_runs']})"
+        if self.cfg["patience"] and completed:
+            best_number = ostudy.best_trial.number
+            if sum(1 for t in completed if t.number > best_number) >= self.cfg["patience"]:
+                return f"stalled: {self.cfg['patience']} trials without improvement"
+        return None
+
+    def _run_trials(self, ostudy, trials: list, base: dict[str, float]) -> None:
+        """Run one batch of asked trials (every core busy) and tell Optuna each objective or failure."""
+        from optuna.trial import TrialState
         seeds = list(range(1, self.config.replicates + 1))
-        base = self.study.start_values()
-        width = max(1, self.workers or self.evaluator_width())
-        stop = None
-        while True:
-            done = [t for t in ostudy.trials if t.state in (TrialState.COMPLETE, TrialState.FAIL)]
-            completed = [t for t in done if t.state == TrialState.COMPLETE]
-            if len(done) >= self.cfg["trials"]:
-                stop = f"trials ({self.cfg['trials']}) done"
-                break
-            if completed and all(abs(v) <= self.cfg["tolerance_z"]
-                                 for k, v in ostudy.best_trial.user_attrs.get("scaled", {}).items()):
-                stop = f"every target within {self.cfg['tolerance_z']:g} measurement std(s)"
-                break
-            failed = len(done) - len(completed)
-            if len(done) >= 10 and failed > self.config.max_failed_fraction * len(done):
-                from ..runs.batch import TooManyFailures
-                reasons = sorted({t.user_attrs.get("failure", "") for t in done if t.state == TrialState.FAIL})
-                raise TooManyFailures(f"optuna: {failed} of {len(done)} trials failed (limit "
-                                      f"{self.config.max_failed_fraction:.0%}, [calibration] max_failed_fraction): "
-                                      + "; ".join(reasons)[:500])
-            if self.evaluator.count.runs >= self.cfg["max_runs"]:
-                stop = f"run budget spent ({self.evaluator.count.runs} runs; max_runs {self.cfg['max_runs']})"
-                break
-            if self.cfg["patience"] and completed:
-                best_number = ostudy.best_trial.number
-                if sum(1 for t in completed if t.number > best_number) >= self.cfg["patience"]:
-                    stop = f"stalled: {self.cfg['patience']} trials without improvement"
-                    break
-            trials = [ostudy.ask(space) for _ in range(min(width, self.cfg["trials"] - len(done)))]
-            points = [(self.study, {**base, **t.params}, sorted({t_ for t_, _, _ in self.targets})) for t in trials]
-            results = self.evaluator.run(points, seeds, label="optuna")
-            for trial, runs in zip(trials, results):
-                raw, scaled = self.components(runs)
-                if not scaled:
-                    reasons = sorted({str(r.failure) for got in runs.values() for r in got if not r.ok})
-                    trial.set_user_attr("failure", "; ".join(reasons) or "no response")
-                    ostudy.tell(trial, state=TrialState.FAIL)
-                    continue
-                trial.set_user_attr("components", raw)
-                trial.set_user_attr("scaled", scaled)
-                ostudy.tell(trial, float(sum(v * v for v in scaled.values())))
-        completed = [t for t in ostudy.trials if t.state == TrialState.COMPLETE]
-        history = pd.DataFrame([{"trial": t.number, "state": t.state.name, **t.params,
-                                 "objective": t.value, **t.user_attrs.get("components", {}),
-                                 "failure": t.user_attrs.get("failure", "")} for t in ostudy.trials])
-        write_table(self.out, "optuna_trials", history, f"Optuna trials ({self.cfg['sampler']}, storage {url}); "
-                    f"stopped: {stop}")
-        if not completed:
-            raise StudyInvalid([Problem(str(self.study.file), "calibration", "every Optuna trial failed: see "
-                                        f"{self.out / 'optuna_trials.md'}")])
-        best = ostudy.best_trial
-        values = {**base, **best.params}
-        summary = {"study": self.study.name, "method": "optuna", "sampler": self.cfg["sampler"], "storage": url,
-                   "optuna_study": name, "targets": [f"{t}.{o}" for t, o, _ in self.targets],
-                   "factors": list(self.config.factors), "trials": len(ostudy.trials),
-                   "failed_trials": sum(1 for t in ostudy.trials if t.state == TrialState.FAIL),
-                   "stopped": stop, "best_trial": best.number, "objective": best.value,
-                   "components": best.user_attrs.get("components", {}), "parameters": values,
-                   "calibrated": dict(best.params), "runs": {"trials": vars(self.evaluator.count).copy()}}
-        if until == "verify":
-            summary["verification"] = self.verify(values)
-            total = vars(self.evaluator.count)
-            summary["runs"]["verify"] = {k: total[k] - summary["runs"]["trials"][k] for k in total}
-        summary["notes"] = self.notes
-        write_json(self.out, "summary", summary)
-        return summary
+        points = [(self.study, {**base, **t.params}, sorted({t_ for t_, _, _ in self.targets})) for t in trials]
+        results = self.evaluator.run(points, seeds, label="optuna")
+        for trial, runs in zip(trials, results):
+            raw, scaled = self.components(runs)
+            if not scaled:
+                reasons = sorted({str(r.failure) for got in runs.values() for r in got if not r.ok})
+                trial.set_user_attr("failure", "; ".join(reasons) or "no response")
+                ostudy.tell(trial, state=TrialState.FAIL)
+                continue
+            trial.set_user_attr("components", raw)
+            trial.set_user_attr("scaled", scaled)
+            ostudy.tell(trial, float(sum(v * v for v in scaled.values())))
 
     def evaluator_width(self) -> int:
         from ..runs.executors import default_workers
