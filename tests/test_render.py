@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from demcal.errors import StudyInvalid
 from demcal.numbers import NotANumber, format_number
 from demcal.runs.runner import render_files, spec_key
 from demcal.study import load
@@ -100,3 +101,64 @@ def test_particle_shape_renders_two_sphere_clumps(tmp_path):
     assert "fix clumps all multisphere" in deck and "nve/sphere" not in deck
     spheres = render_files(load(study_dir).spec("repose", {"particle_aspect_ratio": 1.0}), study_dir)["in.liggghts"]
     assert "multisphere" not in spheres and "nve/sphere" in spheres  # aspect 1 = the "off" value
+
+
+def test_every_declared_geometry_and_effect_of_a_solver_has_its_template():
+    """A solver's adapter declares what it runs; each declared geometry and effect has its template, and
+    each template the package ships belongs to a declared one."""
+    from demcal.geometries import GEOMETRIES
+    from demcal.solvers import SOLVERS
+    from demcal.templating import default_template_root
+    for name, adapter in SOLVERS.items():
+        root = default_template_root() / name
+        needed = {GEOMETRIES[g].template_name(name) for g in adapter.geometries}
+        assert all((root / t).is_file() for t in needed), (name, needed)
+        shipped = {p.name for p in root.glob("*.j2")} - {"base.j2", "macros.j2", "vtk.j2"}
+        assert shipped <= needed, (name, shipped - needed)
+        assert {p.stem for p in (root / "effects").glob("*.j2")} == set(adapter.effects), name
+        assert set(adapter.slow_effects) <= set(adapter.effects)
+
+
+def test_a_third_solver_is_one_adapter_and_its_templates(tmp_path, monkeypatch):
+    """A throwaway solver, registered for this test only: its adapter declares one geometry and one
+    contact law, its template is a file; the study validates, and the deck renders with the checked
+    numbers of the run, without a change anywhere else in demcal."""
+    from demcal.core.failures import Failure
+    from demcal.solvers import SOLVERS, SolverAdapter, solvers_running
+
+    class Toy(SolverAdapter):
+        name, input_file = "toy", "deck.toy"
+        geometries, contact_laws = ("drop_test",), ("hertz_mindlin",)
+
+        def version(self):
+            return "toy 1.0"
+
+        def unavailable(self):
+            return None
+
+        def command(self, run_dir):
+            return ["true"]
+
+        def failure(self, run_dir, returncode) -> Failure | None:
+            return None
+
+        def parse(self, run_dir):
+            return {}
+
+    monkeypatch.setitem(SOLVERS, "toy", Toy())
+    assert solvers_running("geometries", "drop_test") == ("liggghts", "yade", "toy")
+    text = (REPOSE_STUDY.replace('effects = ["rolling_resistance"]', "effects = []")
+            .replace("rolling_friction_pp = 0.2\nrolling_friction_pw = 0.2\n", "")
+            .replace('geometry = "angle_of_repose"\nsolver = "liggghts"', 'geometry = "drop_test"\nsolver = "toy"')
+            .replace("particle_count = 400\ncylinder_radius_mm = 15.0\nlift_speed_m_s = 0.05", "drop_height_mm = 50.0")
+            .replace("angle_of_repose_deg = { value = 25.0, std = 1.0, n = 5 }",
+                     "restitution_velocity = { value = 0.5, std = 0.02, n = 5 }"))
+    folder = write_study(tmp_path / "toy-study", text)
+    (folder / "templates" / "toy").mkdir(parents=True)
+    (folder / "templates" / "toy" / "drop_test.j2").write_text(
+        "drop from {{ start_height_m }} m, friction {{ params.friction_pw }}, seed {{ seed }}\n")
+    files = render_files(load(folder).spec("repose", seed=7), folder)
+    assert files["deck.toy"] == f"drop from {format_number(0.05 + 0.0015)} m, friction 0.5, seed 7\n", files
+    with pytest.raises(StudyInvalid, match="not available on .toy."):
+        load(write_study(tmp_path / "toy-repose", text.replace('geometry = "drop_test"', 'geometry = "angle_of_repose"')
+                         .replace("drop_height_mm = 50.0", "")))

@@ -7,7 +7,7 @@ from .core.fileio import atomic_write, output_folder
 from .errors import Problem, StudyInvalid, did_you_mean
 from .geometries import GEOMETRIES
 from .model import CONTACT_LAWS, Model
-from .solvers import SOLVERS
+from .solvers import SOLVERS, solvers_running
 from .study import STUDY_FILE, load
 
 MATERIALS = {  # starting points a user replaces with the real material
@@ -35,10 +35,10 @@ def study_text(geometry_name: str, solver: str) -> str:
     if problems:
         raise StudyInvalid(problems)
     geometry = GEOMETRIES[geometry_name]
-    if solver not in geometry.solvers:
+    if geometry_name not in SOLVERS[solver].geometries:
         raise StudyInvalid([Problem("--solver", solver, f"geometry '{geometry_name}' is not available on it",
-                                    ", ".join(geometry.solvers))])
-    law = next(c for c in CONTACT_LAWS.values() if solver in c.solvers)
+                                    ", ".join(solvers_running("geometries", geometry_name)))])
+    law = CONTACT_LAWS[SOLVERS[solver].contact_laws[0]]
     model = Model(law.name, tuple(geometry.required_effects))
     lines = [
         f"# demcal study: {geometry_name} on {solver}. Written by `demcal init`; every value below is a",

@@ -94,8 +94,9 @@ def cmd_init(args) -> int:
 
 def cmd_geometries(args) -> int:
     from ..geometries import GEOMETRIES
+    from ..solvers import solvers_running
     for g in GEOMETRIES.values():
-        print(f"{g.name}  [{', '.join(g.solvers)}]  {g.description}")
+        print(f"{g.name}  [{', '.join(solvers_running('geometries', g.name))}]  {g.description}")
         if g.required_effects:
             print(f"  needs effects: {', '.join(g.required_effects)}")
         print("  conditions:")
@@ -111,14 +112,15 @@ def cmd_geometries(args) -> int:
 
 def cmd_effects(args) -> int:
     from ..model import CONTACT_LAWS, EFFECTS
+    from ..solvers import solvers_running
     print("contact laws:")
     for law in CONTACT_LAWS.values():
-        print(f"  {law.name}  [{', '.join(law.solvers)}]  {law.description}")
+        print(f"  {law.name}  [{', '.join(solvers_running('contact_laws', law.name))}]  {law.description}")
         for p in law.parameters:
             print(f"    {p.name:30s} {p.unit:6s} default {p.default:<8g} bounds {p.bounds_text()}")
     print("effects:")
     for e in EFFECTS.values():
-        print(f"  {e.name}  [{', '.join(e.solvers)}]  {e.physics}")
+        print(f"  {e.name}  [{', '.join(solvers_running('effects', e.name))}]  {e.physics}")
         for p in e.parameters:
             print(f"    {p.name:30s} {p.unit:6s} off = {e.off_values[p.name]:g}, default range "
                   f"{p.default_range[0]:g}-{p.default_range[1]:g}")

@@ -42,6 +42,7 @@ from ..evaluation.sensitivity import calibrated_unknown, measure_resolved
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
+from ..solvers import solvers_running
 from ..study import Study, TestDef, model_problems
 from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
@@ -70,9 +71,9 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
                              "little): add it with add-effect and compare the versions in the ladder")
         elif all(GEOMETRIES[t.geometry].is_moot(name) for t in study.tests.values()):
             refused[name] = "no test of the study responds to it"
-        elif solvers & set(EFFECTS[name].slow_on) and name not in (asked or []):
-            refused[name] = (f"slow on {', '.join(sorted(solvers & set(EFFECTS[name].slow_on)))} (many times a "
-                             "sphere run): name it in --candidates to try it")
+        elif solvers & set(solvers_running("slow_effects", name)) and name not in (asked or []):
+            refused[name] = (f"slow on {', '.join(sorted(solvers & set(solvers_running('slow_effects', name))))} "
+                             "(many times a sphere run): name it in --candidates to try it")
         else:
             chosen.append(name)
     return chosen, refused
@@ -81,7 +82,7 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
 def _separating_test(study: Study, geometry: str) -> TestDef:
     """A test of `geometry` at its documented small size, on a solver of the study."""
     g = GEOMETRIES[geometry]
-    solver = sorted({t.solver for t in study.tests.values()} & set(g.solvers))[0]
+    solver = sorted({t.solver for t in study.tests.values()} & set(solvers_running("geometries", geometry)))[0]
     return TestDef(f"separating_{geometry}", geometry, solver, {**g.defaults(), **dict(g.tiny_conditions)}, {},
                    timeout_s=600.0)
 

@@ -10,6 +10,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
+from ..solvers import solvers_running
 from ..study import Study
 from .compare import trend_groups
 from .probes import moot_tests, setting
@@ -32,7 +33,7 @@ def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]
     used = {t.geometry for t in study.tests.values()}
     out = []
     for name, g in GEOMETRIES.items():
-        if not solvers & set(g.solvers) or a in g.unsupported_effects or b in g.unsupported_effects:
+        if not solvers & set(solvers_running("geometries", name)) or a in g.unsupported_effects or b in g.unsupported_effects:
             continue
         ra, rb = set(g.reveals.get(a, ())), set(g.reveals.get(b, ()))
         if (ra or rb) and ra != rb:

@@ -37,7 +37,6 @@ def size_classes(radius: float, spread: float) -> list[dict]:
 class AngleOfRepose(Geometry):
     name = "angle_of_repose"
     description = "heap formed by lifting a particle-filled cylinder off a plate; repose angle from the silhouette"
-    solvers = ("liggghts",)
     timestep_condition = "timestep_rayleigh_fraction"
     conditions = (
         Condition("procedure", "", "lifting_cylinder", "lifting_cylinder, or funnel (discharge when a baffle is "

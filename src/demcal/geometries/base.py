@@ -1,6 +1,6 @@
 """The geometry contract: what a standard laboratory test needs and what it yields.
 
-A geometry names the solvers it supports, the conditions it accepts (each with unit, default and
+A geometry names the conditions it accepts (each with unit, default and
 bounds: every procedural choice is a condition recorded in the run specification, never a hidden
 constant), the effects it needs, the observables it reports, and turns a solver's raw output into
 responses: scalars and curves.
@@ -73,7 +73,6 @@ class Geometry(ABC):
 
     name: str = ""
     description: str = ""
-    solvers: tuple[str, ...] = ()
     required_effects: tuple[str, ...] = ()
     single_particle: bool = False  # no particle-particle contacts: between-particle effects are moot
     unsupported_effects: tuple[str, ...] = ()  # effects its templates cannot represent (a study error)

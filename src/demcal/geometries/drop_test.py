@@ -32,7 +32,6 @@ def hertz_contact_time_s(radius: float, density: float, e1: float, nu1: float, e
 class DropTest(Geometry):
     name = "drop_test"
     description = "a sphere dropped from rest onto a plate; restitution from rebound velocity and height"
-    solvers = ("liggghts", "yade")
     timestep_condition = "timestep_rayleigh_fraction"
     single_particle = True
     unsupported_effects = ("size_distribution", "particle_shape")  # one sphere (and one clump) of the material radius

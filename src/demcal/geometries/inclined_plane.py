@@ -20,7 +20,6 @@ from .common import liggghts_seeds, rayleigh_time_s
 class InclinedPlane(Geometry):
     name = "inclined_plane"
     description = "sphere and 2x2 clump on a plate tilted step by step; rolling and sliding onset angles"
-    solvers = ("liggghts",)
     timestep_condition = "timestep_rayleigh_fraction"
     single_particle = True
     unsupported_effects = ("particle_shape",)  # the test's bodies are a sphere and a 2x2 clump by definition

@@ -21,7 +21,6 @@ QUASI_STATIC_MIN = 0.9
 class ThreePointBending(Geometry):
     name = "three_point_bending"
     description = "bonded beam on two supports loaded at mid-span by a punch at constant speed"
-    solvers = ("yade",)
     timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius

@@ -24,7 +24,6 @@ from .three_point_bending import quasi_static_warning
 class Triaxial(Geometry):
     name = "triaxial"
     description = "drained triaxial compression of a prism between six plates, at constant confining pressure"
-    solvers = ("yade",)
     conditions = (
         Condition("width_mm", "mm", 38.0, "specimen width (x and z)", 1.0, 2000.0),
         Condition("height_mm", "mm", 76.0, "specimen height (y, the axial direction)", 1.0, 4000.0),

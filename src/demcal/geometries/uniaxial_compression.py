@@ -24,7 +24,6 @@ from .three_point_bending import quasi_static_warning
 class UniaxialCompression(Geometry):
     name = "uniaxial_compression"
     description = "bonded cylinder compressed between plates, standing (axial) or lying (radial)"
-    solvers = ("yade",)
     timestep_condition = "timestep_safety"
     required_effects = ("bonds",)
     unsupported_effects = ("particle_shape", "size_distribution", "cohesion")  # built from spheres of the material radius

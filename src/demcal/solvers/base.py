@@ -7,6 +7,11 @@ An adapter knows its solver's syntax and output, nothing about designs or calibr
 - `command(run_dir)`: argv to launch, from the profile; `environment()`: extra variables.
 - `failure(run_dir, returncode)`: a Failure recognised in the output, or None.
 - `parse(run_dir)`: raw output (a dict) for the geometry to turn into responses.
+
+What a solver can run is declared here, once, by its adapter: the geometries, contact laws and effects
+it has templates for (templates/<solver>/<geometry>.j2, effects/<effect>.j2; tests/test_render.py checks
+that each declared one has its template), and the effects that are slow on it. Adding a solver is one
+adapter module (registered in solvers/__init__.py) plus its templates.
 """
 from __future__ import annotations
 
@@ -35,6 +40,10 @@ class SolverAdapter(ABC):
     override_risk: str = ""  # what a study's own template for this solver can do (said before it runs)
     memory_per_particle_B: float = 8e3  # resident memory per particle, neighbour lists and contacts included
     description: str = ""
+    geometries: tuple[str, ...] = ()  # geometries it has templates for
+    contact_laws: tuple[str, ...] = ()
+    effects: tuple[str, ...] = ()  # effects it has template blocks for
+    slow_effects: tuple[str, ...] = ()  # effects that multiply its run times: diagnose tries them only when asked
 
     @abstractmethod
     def version(self) -> str: ...
@@ -50,7 +59,7 @@ class SolverAdapter(ABC):
             # effect blocks in the solver's required keyword order
             # (an effect this solver lacks can only be one that is moot for the geometry: validated)
             "effects": [e.name for e in Model(spec.contact_law, spec.effects).ordered_effects()
-                        if self.name in e.solvers],
+                        if e.name in self.effects],
         }
 
     def render(self, spec: RunSpec, env: jinja2.Environment, geometry: Geometry) -> dict[str, str]:
@@ -74,6 +83,12 @@ class SolverAdapter(ABC):
 
 
 SOLVERS: dict[str, SolverAdapter] = {}
+
+
+def solvers_running(kind: str, name: str) -> tuple[str, ...]:
+    """The registered solvers that declare `name` among their `kind` ("geometries", "contact_laws",
+    "effects" or "slow_effects"), in registration order."""
+    return tuple(s.name for s in SOLVERS.values() if name in getattr(s, kind))
 
 
 def register(adapter: SolverAdapter) -> SolverAdapter:

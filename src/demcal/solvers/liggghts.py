@@ -42,6 +42,10 @@ MPI_QUIET = {"OMPI_MCA_ess_singleton_isolated": "1", "OMPI_MCA_btl": "self,vader
 class LiggghtsAdapter(SolverAdapter):
     name = "liggghts"
     input_file = "in.liggghts"
+    geometries = ("angle_of_repose", "drop_test", "inclined_plane")
+    contact_laws = ("hertz_mindlin",)
+    effects = ("cohesion", "rolling_resistance", "size_distribution", "particle_shape")
+    slow_effects = ("particle_shape",)  # multisphere: many times a sphere run
     override_risk = "a LIGGGHTS deck can run any shell command (`shell`)"
     description = "LIGGGHTS-PUBLIC (granular LAMMPS): Hertz-Mindlin, rolling friction, sjkr cohesion, meshes"
 

@@ -42,6 +42,10 @@ def _version(python: str, pypath: str) -> str:
 class YadeAdapter(SolverAdapter):
     name = "yade"
     input_file = "run.py"
+    geometries = ("drop_test", "three_point_bending", "shear", "uniaxial_compression", "direct_tension", "triaxial")
+    contact_laws = ("hertz_mindlin", "cohesive_frictional")
+    effects = ("cohesion", "rolling_resistance", "bonds", "bond_moment", "bond_strength_scatter", "size_distribution",
+               "particle_shape")
     override_risk = "a YADE script is Python, run with your permissions"
     memory_per_particle_B = 1.2e4  # bodies, interactions and their Python-visible state
     description = "YADE (module import, no launcher): CohFrictMat bonded particles, clumps, triaxial cells"

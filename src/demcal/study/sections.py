@@ -12,7 +12,7 @@ from ..errors import did_you_mean
 from ..geometries import GEOMETRIES
 from ..model import CONTACT_LAWS, EFFECTS, Model
 from ..params import ParameterDef
-from ..solvers import SOLVERS
+from ..solvers import SOLVERS, solvers_running
 from .checker import Checker
 from .definitions import MATERIAL_FIELDS, Bound, CurveMeasurement, ParameterSetting, ScalarMeasurement, TestDef
 
@@ -187,14 +187,14 @@ def parse_tests(ck: Checker, data: Any, model: Model | None) -> dict[str, TestDe
         if geometry_name is None or solver is None or name is None:
             continue
         geometry = GEOMETRIES[geometry_name]
-        if solver not in geometry.solvers:
+        if geometry_name not in SOLVERS[solver].geometries:
             ck.add(f"{where}.solver", f"geometry '{geometry_name}' is not available on '{solver}'",
-                   ", ".join(geometry.solvers))
+                   ", ".join(solvers_running("geometries", geometry_name)))
             continue
         if model is not None:
-            if solver not in CONTACT_LAWS[model.contact_law].solvers:
+            if model.contact_law not in SOLVERS[solver].contact_laws:
                 ck.add(f"{where}.solver", f"contact law '{model.contact_law}' is not available on '{solver}'",
-                       ", ".join(CONTACT_LAWS[model.contact_law].solvers))
+                       ", ".join(solvers_running("contact_laws", model.contact_law)))
             for field_, message, allowed in model_problems(model, name, geometry_name, solver):
                 ck.add(field_, message, allowed)
         conditions = geometry.defaults()
@@ -226,9 +226,9 @@ def model_problems(model: Model, test: str, geometry_name: str, solver: str) -> 
     out = []
     for effect in model.effects:
         moot = geometry.single_particle and EFFECTS[effect].between_particles_only
-        if solver not in EFFECTS[effect].solvers and not moot:
+        if effect not in SOLVERS[solver].effects and not moot:
             out.append(("model.effects", f"effect '{effect}' is not available on '{solver}' (test '{test}')",
-                        ", ".join(EFFECTS[effect].solvers)))
+                        ", ".join(solvers_running("effects", effect))))
         if effect in geometry.unsupported_effects:
             out.append(("model.effects", f"geometry '{geometry_name}' (test '{test}') cannot represent effect "
                         f"'{effect}': run it in a study without that effect", ""))
