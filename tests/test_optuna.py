@@ -61,6 +61,7 @@ OPTIONS
 
 
 @pytest.mark.solver
+@pytest.mark.browser
 def test_tiny_optuna_calibration_reaches_the_hidden_restitution(tmp_path):
     study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", "trials = 30\nseed = 3"))
     summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)

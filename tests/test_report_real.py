@@ -107,6 +107,7 @@ alpha = 0.05
 
 
 @pytest.mark.solver
+@pytest.mark.browser
 def test_report_of_a_doe_calibration_shows_every_figure_in_a_browser(tmp_path):
     study = write_study(tmp_path / "report-demo", STUDY)
     x = np.linspace(0.0, 1.0, 21)
@@ -146,6 +147,7 @@ def test_report_of_a_doe_calibration_shows_every_figure_in_a_browser(tmp_path):
 
 
 @pytest.mark.solver
+@pytest.mark.browser
 def test_report_of_an_uncalibrated_heap_compares_it_and_renders_the_heap(tmp_path):
     from conftest import REPOSE_STUDY
     study = write_study(tmp_path / "heap", REPOSE_STUDY)
