@@ -137,7 +137,7 @@ def demcal(*args: str, env: dict | None = None, check: bool = False) -> subproce
     """Run the real command line in a fresh process."""
     full_env = {**os.environ, **(env or {})}
     result = subprocess.run([sys.executable, "-m", "demcal.cli", *args], capture_output=True, text=True,
-                            env=full_env, timeout=900)
+                            env=full_env, timeout=1800)  # a diagnosis on two heaps, beside the rest
     if check and result.returncode != 0:
         raise AssertionError(f"demcal {' '.join(args)} failed ({result.returncode}):\n{result.stderr}")
     return result

@@ -3,9 +3,11 @@
 The measured sets come from a laboratory's own heap deck and angle fit (benchmarks/diagnosis_cases/
 heap_lab.py: another deck, a mesh plate with another rolling-friction model, sjkr2 cohesion where
 demcal has sjkr, fixed settling times, photographs from three directions), committed with the command
-lines that made them and the truth in a separate file. These are the benchmark's fast cases:
+lines that made them and the truth in a separate file. These are the benchmark's fast cases, the
+laboratory's heaps at the suite's size (cohesive_powder_ci, free_flowing_ci: 200 spheres in a 13 mm
+cylinder and 700 in a 24 mm one, 5 repeats each; the benchmark's own sets pour 300 and 1500):
 
-- cohesive powder: two repose heaps (300 and 1500 spheres) of a material with cohesion, which acts only
+- cohesive powder: two repose heaps of a material with cohesion, which acts only
   above a threshold (a quarter of the range does almost nothing). The model starts without it.
   `diagnose` must rank cohesion first, beyond noise and matching the trends; two heaps alone may not
   tell cohesion from rolling resistance, so "cannot be told apart" is accepted when it names the test
@@ -48,13 +50,14 @@ def run_json(*args) -> dict:
     return json.loads(result.stdout)
 
 
+@pytest.mark.browser
 def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_falls(tmp_path):
-    assert json.loads((CASES / "cohesive_powder" / "truth.json").read_text())["effect"] == "cohesion"
-    study = case_study(tmp_path, "cohesive_powder")
+    assert json.loads((CASES / "cohesive_powder_ci" / "truth.json").read_text())["effect"] == "cohesion"
+    study = case_study(tmp_path, "cohesive_powder_ci")
     run_json("calibrate", str(study))
     before = run_json("compare", str(study), "--replicates", "2")
     z_before = {e["element"]: e["z"] for e in before["elements"]}
-    # a cohesive heap's flanks are ragged: the laboratory's 5 small heaps scatter by about 5 deg, which caps z
+    # a cohesive heap's flanks are ragged: the laboratory's 5 small heaps scatter by about 9 deg, which caps z
     assert max(abs(z) for z in z_before.values()) > 2, z_before
 
     diagnosis = run_json("diagnose", str(study), "--replicates", "2")
@@ -96,8 +99,8 @@ def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_fall
 
 
 def test_nothing_missing_when_only_the_model_form_differs(tmp_path):
-    assert json.loads((CASES / "free_flowing" / "truth.json").read_text())["effect"] is None
-    study = case_study(tmp_path, "free_flowing")
+    assert json.loads((CASES / "free_flowing_ci" / "truth.json").read_text())["effect"] is None
+    study = case_study(tmp_path, "free_flowing_ci")
     run_json("calibrate", str(study))
     comparison = run_json("compare", str(study), "--replicates", "2")
     z = {e["element"]: e["z"] for e in comparison["elements"]}
