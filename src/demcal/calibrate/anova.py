@@ -163,6 +163,52 @@ class Anova:
         return "\n".join(lines) + "\n"
 
 
+def _lack_of_fit(data: pd.DataFrame, factors: list[str], y: np.ndarray, sse: float, df_res: int, sst: float,
+                 notes: list[str]) -> tuple[dict | None, dict | None]:
+    """Lack of fit against pure error from the replicated factor settings: (lack, pure), None where the
+    design cannot estimate them (said in notes)."""
+    groups = data[factors].round(9).astype(str).agg("|".join, axis=1)
+    means = pd.Series(y).groupby(groups.to_numpy()).transform("mean").to_numpy()
+    ss_pe, df_pe = float(((y - means) ** 2).sum()), int(len(y) - groups.nunique())
+    if df_pe == 0:
+        notes.append("no replicated factor settings: pure error and lack of fit cannot be estimated")
+        return None, None
+    pure = {"ss": ss_pe, "df": df_pe, "ms": ss_pe / df_pe}
+    ss_lof, df_lof = sse - ss_pe, df_res - df_pe
+    if df_lof <= 0:
+        notes.append("no degrees of freedom left for lack of fit")
+        return None, pure
+    if ss_pe <= 1e-12 * max(sst, 1e-300):
+        lack = {"ss": ss_lof, "df": df_lof, "ms": ss_lof / df_lof, "f": None, "p": None,
+                "note": "pure error is zero (the replicated runs are identical, e.g. deterministic centre "
+                        "runs): the lack-of-fit F is undefined"}
+        notes.append(lack["note"])
+        return lack, pure
+    f_lof = (ss_lof / df_lof) / (ss_pe / df_pe)
+    return {"ss": ss_lof, "df": df_lof, "ms": ss_lof / df_lof, "f": f_lof,
+            "p": float(stats.f.sf(f_lof, df_lof, df_pe))}, pure
+
+
+def _fit_statistics(X: np.ndarray, y: np.ndarray, fit, mse: float, sst: float, p: int,
+                    notes: list[str]) -> tuple[float | None, float | None, float | None]:
+    """Predicted R² (from PRESS), CV % and adequate precision, as Design-Expert reports them; None where
+    undefined (said in notes)."""
+    n = len(y)
+    h = np.diag(X @ np.linalg.pinv(X.T @ X) @ X.T)
+    resid = y - fit.fittedvalues
+    if np.any(h > 1 - 1e-10):
+        r2_pred = None
+        notes.append("a run has leverage 1, so PRESS and predicted R² are undefined")
+    else:
+        r2_pred = 1 - float(((resid / (1 - h)) ** 2).sum()) / sst
+    cv = math.sqrt(mse) / abs(y.mean()) * 100 if y.mean() != 0 else None
+    if y.mean() == 0:
+        notes.append("the response mean is 0: CV % is undefined")
+    pred = fit.fittedvalues
+    adeq = float((pred.max() - pred.min()) / math.sqrt(p * mse / n)) if mse > 0 else None
+    return r2_pred, cv, adeq
+
+
 def analyze(data: pd.DataFrame, response: str, factors: list[str], model: str = "linear",
             actual: pd.DataFrame | None = None, terms: list[Term] | None = None) -> Anova:
     """Fit `model` to `response` on coded factor columns of data; actual (same factor columns in
@@ -197,39 +243,8 @@ def analyze(data: pd.DataFrame, response: str, factors: list[str], model: str = 
                  "p": _fmt(float(stats.f.sf(f_model, p - 1, df_res))) if f_model is not None else None}
     if mse == 0:
         notes.append("the model fits every run exactly (residual 0): F and p are undefined")
-    # lack of fit against pure error from replicated factor settings
-    groups = data[factors].round(9).astype(str).agg("|".join, axis=1)
-    means = pd.Series(y).groupby(groups.to_numpy()).transform("mean").to_numpy()
-    ss_pe, df_pe = float(((y - means) ** 2).sum()), int(n - groups.nunique())
-    lack, pure = None, None
-    if df_pe == 0:
-        notes.append("no replicated factor settings: pure error and lack of fit cannot be estimated")
-    else:
-        pure = {"ss": ss_pe, "df": df_pe, "ms": ss_pe / df_pe}
-        ss_lof, df_lof = sse - ss_pe, df_res - df_pe
-        if df_lof <= 0:
-            notes.append("no degrees of freedom left for lack of fit")
-        elif ss_pe <= 1e-12 * max(sst, 1e-300):
-            lack = {"ss": ss_lof, "df": df_lof, "ms": ss_lof / df_lof, "f": None, "p": None,
-                    "note": "pure error is zero (the replicated runs are identical, e.g. deterministic centre "
-                            "runs): the lack-of-fit F is undefined"}
-            notes.append(lack["note"])
-        else:
-            f_lof = (ss_lof / df_lof) / (ss_pe / df_pe)
-            lack = {"ss": ss_lof, "df": df_lof, "ms": ss_lof / df_lof, "f": f_lof,
-                    "p": float(stats.f.sf(f_lof, df_lof, df_pe))}
-    h = np.diag(X @ np.linalg.pinv(X.T @ X) @ X.T)
-    resid = y - fit.fittedvalues
-    if np.any(h > 1 - 1e-10):
-        r2_pred = None
-        notes.append("a run has leverage 1, so PRESS and predicted R² are undefined")
-    else:
-        r2_pred = 1 - float(((resid / (1 - h)) ** 2).sum()) / sst
-    cv = math.sqrt(mse) / abs(y.mean()) * 100 if y.mean() != 0 else None
-    if y.mean() == 0:
-        notes.append("the response mean is 0: CV % is undefined")
-    pred = fit.fittedvalues
-    adeq = float((pred.max() - pred.min()) / math.sqrt(p * mse / n)) if mse > 0 else None
+    lack, pure = _lack_of_fit(data, factors, y, sse, df_res, sst, notes)
+    r2_pred, cv, adeq = _fit_statistics(X, y, fit, mse, sst, p, notes)
     coded = {"intercept": float(fit.params[0]), **{r["term"]: r["coefficient"] for r in rows}}
     actual_coefs = None
     if actual is not None:
