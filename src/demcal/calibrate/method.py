@@ -1,12 +1,13 @@
 """The contract of a calibration method (`[calibration] method = ...`), as Optuna's samplers have one.
 
 A method's settings are declared at the study floor (study/methods.py: its entry, named by `settings`);
-its engine is listed once in calibrate/registry.py. A method is constructed from a validated study (and how many solver runs may run at once), reads its
-own sub-table of [calibration] (`config_key`), writes its tables to STUDY/calibration/ (of the current
-model version), and `run(until)` returns a summary with at least: `parameters` (every parameter's
-value), `calibrated` (the calibrated ones), `verification` (per target: measured, simulated, z,
-within_uncertainty) when until == "verify", `runs` (per stage: runs, started, failed), `notes`, and
-for the iterative methods `stopped` (which stopping rule ended it). summary.json holds the same.
+its engine is listed once in calibrate/registry.py. A method is constructed from a validated study (and
+how many solver runs may run at once), reads its own sub-table of [calibration] (`config_key`), writes
+its tables to STUDY/calibration/ (of the current model version), and `run(until)` returns a summary with
+at least: `parameters` (every parameter's value), `calibrated` (the calibrated ones), `verification`
+(per target: measured, simulated, z, within_uncertainty) when until == "verify", `runs` (per stage:
+runs, started, failed), `notes`, and for the iterative methods `stopped` (which stopping rule ended it).
+summary.json holds the same.
 """
 from __future__ import annotations
 

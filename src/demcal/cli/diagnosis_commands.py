@@ -71,7 +71,8 @@ def cmd_diagnose(args) -> int:
                   f"{t['unit']}, produced {t['produced']:+.3g} ± {t['produced_sd']:.2g}")
     for p in d["indistinguishable"]:
         print(f"  {p['effects'][0]} and {p['effects'][1]} cannot be told apart with these tests (AIC gap "
-              f"{p['aic_gap']:.3g}, chi2 gap {p['chi2_gap']:.3g}); would separate them: {'; '.join(p['separating_tests']) or 'no test in the library'}")
+              f"{p['aic_gap']:.3g}, chi2 gap {p['chi2_gap']:.3g}); would separate them: "
+              f"{'; '.join(p['separating_tests']) or 'no test in the library'}")
     for name, why in d["refused"].items():
         print(f"  not a candidate: {name} ({why})")
     print(f"  {d['verdict']}")

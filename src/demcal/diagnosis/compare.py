@@ -1,11 +1,11 @@
 """`demcal compare`: the calibrated model on every test of the study, against every measurement.
 
 For each element: measured ± std, simulated mean ± seed scatter (pooled over the store's points of the
-same test: evaluation/scatter.py), residual, relative error and z = residual / sqrt(std_meas^2 + std_sim^2). For curves, the RMSE on the measured abscissae and the
-region where the model departs most. Across tests of one geometry that differ in their conditions
-(confining pressures, heap sizes, speeds), the trend of the residual with the condition, in the
-observable's unit with its uncertainty. "Where it fails" lists
-every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
+same test: evaluation/scatter.py), residual, relative error and z = residual / sqrt(std_meas^2 +
+std_sim^2). For curves, the RMSE on the measured abscissae and the region where the model departs most.
+Across tests of one geometry that differ in their conditions (confining pressures, heap sizes, speeds),
+the trend of the residual with the condition, in the observable's unit with its uncertainty. "Where it
+fails" lists every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
 """
 from __future__ import annotations
 
@@ -40,7 +40,8 @@ def element_row(e: Element, values: np.ndarray, pooled_std: float | None = None,
     z = residual / combined if combined > 0 else (0.0 if residual == 0 else math.copysign(math.inf, residual))
     return {"element": e.name, "test": e.test, "observable": e.observable, "region": e.region, "unit": e.unit,
             "measured": e.measured, "measured_std": e.measured_std, "simulated": mean, "simulated_std": sim_std,
-            "simulated_std_here": own_std, "simulated_std_dof": int(pooled_dof if pooled_std is not None else max(n - 1, 0)),
+            "simulated_std_here": own_std,
+            "simulated_std_dof": int(pooled_dof if pooled_std is not None else max(n - 1, 0)),
             "replicates": n, "residual": residual,
             "relative_error": abs(residual) / abs(e.measured) if e.measured else math.nan, "z": z,
             "std_assumed": e.std_assumed}

@@ -71,9 +71,9 @@ def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[lis
                              "little): add it with add-effect and compare the versions in the ladder")
         elif all(GEOMETRIES[t.geometry].is_moot(name) for t in study.tests.values()):
             refused[name] = "no test of the study responds to it"
-        elif solvers & set(solvers_running("slow_effects", name)) and name not in (asked or []):
-            refused[name] = (f"slow on {', '.join(sorted(solvers & set(solvers_running('slow_effects', name))))} "
-                             "(many times a sphere run): name it in --candidates to try it")
+        elif (slow := solvers & set(solvers_running("slow_effects", name))) and name not in (asked or []):
+            refused[name] = (f"slow on {', '.join(sorted(slow))} (many times a sphere run): name it in "
+                             "--candidates to try it")
         else:
             chosen.append(name)
     return chosen, refused
@@ -220,7 +220,7 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
             active.append(h)
             proposals.append(ev)
             centres.append(centre)
-            values = {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, ev.coded)}}
+            values = _at(point, calibrated, ev.coded)
             variant = study
             if h.probe is not None:
                 values.update(setting(h.name, ev.magnitude))
@@ -233,11 +233,22 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
         results = evaluator.run(points, seeds, label=label)
         for h, ev, runs, centre in zip(active, proposals, results, centres):
             reference = min(chi2_start, h.best.chi2) if h.best is not None else chi2_start
-            score(ev, element_means(values_by_element(runs, items), items), measured, sigma, required)
-            ev.failures = failures_of(runs)
-            h.evaluations.append(ev)
-            h.runs += distinct_runs(runs)
+            _record(h, ev, runs, items, measured, sigma, required)
             adapt_trust(h, ev, reference, centre)
+
+
+def _at(point: dict[str, float], calibrated, coded: np.ndarray) -> dict[str, float]:
+    """The calibrated point with the calibrated parameters at coded coordinates `coded`."""
+    return {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, coded)}}
+
+
+def _record(h: Hypothesis, ev: Evaluation, runs, items, measured: np.ndarray, sigma: np.ndarray,
+            required: np.ndarray) -> None:
+    """Score one real point of hypothesis h and add it (and its solver runs) to h's refit."""
+    score(ev, element_means(values_by_element(runs, items), items), measured, sigma, required)
+    ev.failures = failures_of(runs)
+    h.evaluations.append(ev)
+    h.runs += distinct_runs(runs)
 
 
 def _controls(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds,
@@ -255,12 +266,8 @@ def _controls(evaluator: Evaluator, study: Study, point: dict[str, float], calib
               and not any(np.allclose(h.best.coded, e.coded) for e in base.evaluations)]
     if not chosen:
         return
-    points = [(study, {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, h.best.coded)}}, list(study.tests))
-              for h in chosen]
+    points = [(study, _at(point, calibrated, h.best.coded), list(study.tests)) for h in chosen]
     results = evaluator.run(points, seeds, label="diagnose: the baseline where each candidate's refit went")
     for h, runs in zip(chosen, results):
         ev = Evaluation(h.best.coded.copy(), np.zeros(0), np.full(len(items), math.nan), origin=h.name)
-        score(ev, element_means(values_by_element(runs, items), items), measured, sens.sigma, required)
-        ev.failures = failures_of(runs)
-        base.evaluations.append(ev)
-        base.runs += distinct_runs(runs)
+        _record(base, ev, runs, items, measured, sens.sigma, required)

@@ -195,5 +195,4 @@ def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -
 
 def seed_noise(sens) -> np.ndarray:
     """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
-    n = max((len(v) for v in sens.base_values.values()), default=1)
-    return sens.sim_std / math.sqrt(n) / sens.sigma
+    return sens.sim_std / math.sqrt(sens.replicates) / sens.sigma

@@ -78,6 +78,11 @@ class Sensitivity:
     failures: list[str]
 
     @property
+    def replicates(self) -> int:
+        """Seeds behind each mean (the most any element has)."""
+        return max((len(v) for v in self.base_values.values()), default=1)
+
+    @property
     def residual(self) -> np.ndarray:
         """z at the base point: (simulated - measured) / sigma."""
         measured = np.array([e.measured for e in self.elements])
@@ -126,10 +131,9 @@ def resolved(sens: Sensitivity, j: int) -> bool:
     the larger of the per-seed differences' (common random numbers) and the one the pooled seed scatter
     gives two independent means: two seeds say little about their own difference, and a chaotic test
     (a heap, a crack) gains little from common seeds."""
-    n = max((len(v) for v in sens.base_values.values()), default=1)
     step = abs(sens.unknowns[j].step)
     change = np.abs(sens.jacobian[:, j]) * step
-    se = np.maximum(sens.jacobian_se[:, j] * step, sens.sim_std * math.sqrt(2.0 / max(n, 1)))
+    se = np.maximum(sens.jacobian_se[:, j] * step, sens.sim_std * math.sqrt(2.0 / max(sens.replicates, 1)))
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(se > 0, change / se, np.where(change > 0, np.inf, 0.0))
     return bool(np.any(t >= RESOLVED_T))
