@@ -12,6 +12,7 @@ CASE is a folder beside this file holding `case.toml`:
     [[tests]]                   # the name of the test in the case's study.toml, the lab script's own args
     name = "heap_small"
     args = { cylinder-radius-mm = 15, particles = 400 }
+    script = "heap_lab.py"      # optional: a test of another procedure (the material's args go to it too)
     [tests.observables]         # observable -> the smallest std the laboratory reports (its resolution)
     angle_of_repose_deg = 0.5
 
@@ -38,7 +39,7 @@ HERE = Path(__file__).resolve().parent
 
 def lab_command(case: Path, lab: dict, test: dict, seed: int, work: Path) -> list[str]:
     args = {**lab.get("args", {}), **test.get("args", {})}
-    cmd = [sys.executable, str(HERE / lab["script"])]
+    cmd = [sys.executable, str(HERE / test.get("script", lab["script"]))]
     for key, value in args.items():
         cmd += [f"--{key}", str(value)]
     return cmd + ["--seed", str(seed), "--work", str(work)]
