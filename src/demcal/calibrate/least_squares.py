@@ -72,14 +72,8 @@ class LeastSquaresCalibration(CalibrationMethod):
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
         measurements, updates, updated = 1, 0, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
-            if float(np.nanmax(np.abs(best[1]))) <= self.cfg["tolerance_z"]:
-                stop = f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
-                break
-            if self.evaluator.count.runs >= self.cfg["max_runs"]:
-                stop = f"run budget spent ({self.evaluator.count.runs} of max_runs {self.cfg['max_runs']})"
-                break
-            if trust < MIN_TRUST:
-                stop = "stalled: no better point within a trust region of 0.02 coded units"
+            stop = self._stop_reason(best[1], trust)
+            if stop:
                 break
             values, r, columns = best[0], best[1], best[2]
             unknowns = self._unknowns(values)
@@ -115,6 +109,20 @@ class LeastSquaresCalibration(CalibrationMethod):
             self._record(history, iteration, proposal, trial, chi2, accepted, trust, how)
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"
+        return self._finish(best, history, stop, measurements, updates, seeds, until)
+
+    def _stop_reason(self, residual: np.ndarray, trust: float) -> str | None:
+        if float(np.nanmax(np.abs(residual))) <= self.cfg["tolerance_z"]:
+            return f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
+        if self.evaluator.count.runs >= self.cfg["max_runs"]:
+            return f"run budget spent ({self.evaluator.count.runs} of max_runs {self.cfg['max_runs']})"
+        if trust < MIN_TRUST:
+            return "stalled: no better point within a trust region of 0.02 coded units"
+        return None
+
+    def _finish(self, best: tuple, history: list, stop: str, measurements: int, updates: int, seeds: list[int],
+                until: str) -> dict:
+        """The history table, the summary (with how far from converged it stopped) and the verification."""
         chosen_values = best[0]
         unknowns = self._unknowns(chosen_values)
         ahead = linear_fit(best[1], best[2], unknowns)  # how far from converged: one step, bounds only

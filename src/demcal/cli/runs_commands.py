@@ -68,17 +68,11 @@ def cmd_show(args) -> int:
     return EXIT_OK
 
 
-def cmd_batch(args) -> int:
-    """Every row of a parameter table x tests x replicate seeds; a tidy results table."""
+def _batch_points(table: Path, defs) -> list[dict]:
+    """The parameter table's rows as points; every problem of the file at once, nothing run on any."""
     import csv
 
     from ..errors import did_you_mean
-    from ..runs.batch import run_many
-    from ..study import load
-    study = load(args.study)
-    tests = [study.test(name).name for name in (args.test or list(study.tests))]
-    defs = study.model.parameter_defs
-    table = regular_file(args.table, "--table")
     try:
         with open(table, newline="") as handle:
             rows = list(csv.DictReader(line for line in handle if not line.startswith("#")))
@@ -103,6 +97,39 @@ def cmd_batch(args) -> int:
         problems.append(Problem(str(table), "(file)", "no rows", "a CSV with a header of parameter names"))
     if problems:
         raise StudyInvalid(problems)
+    return points
+
+
+def _write_batch_table(out: Path, records: list[dict]) -> list[Path]:
+    """The tidy table as CSV, and as Parquet too when pyarrow is installed."""
+    import csv
+    fields = list(dict.fromkeys(k for r in records for k in r))
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(records)
+    atomic_write(out, text.getvalue())
+    written = [out]
+    try:
+        import pandas as pd
+        import pyarrow  # noqa: F401
+        parquet = io.BytesIO()
+        pd.DataFrame(records).to_parquet(parquet, index=False)
+        atomic_write(out.with_suffix(".parquet"), parquet.getvalue())
+        written.append(out.with_suffix(".parquet"))
+    except ImportError:
+        pass
+    return written
+
+
+def cmd_batch(args) -> int:
+    """Every row of a parameter table x tests x replicate seeds; a tidy results table."""
+    from ..runs.batch import run_many
+    from ..study import load
+    study = load(args.study)
+    tests = [study.test(name).name for name in (args.test or list(study.tests))]
+    table = regular_file(args.table, "--table")
+    points = _batch_points(table, study.model.parameter_defs)
     specs, where = [], []
     for index, point in enumerate(points, start=1):
         for test in tests:
@@ -121,22 +148,7 @@ def cmd_batch(args) -> int:
         record.update({f"param.{k}": v for k, v in spec.params.items()})
         record.update({k: v for k, v in result.scalars().items() if isinstance(v, (int, float)) and math.isfinite(v)})
         records.append(record)
-    fields = list(dict.fromkeys(k for r in records for k in r))
-    text = io.StringIO(newline="")
-    writer = csv.DictWriter(text, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(records)
-    atomic_write(out, text.getvalue())
-    written = [out]
-    try:  # Parquet too, when pyarrow is installed
-        import pandas as pd
-        import pyarrow  # noqa: F401
-        parquet = io.BytesIO()
-        pd.DataFrame(records).to_parquet(parquet, index=False)
-        atomic_write(out.with_suffix(".parquet"), parquet.getvalue())
-        written.append(out.with_suffix(".parquet"))
-    except ImportError:
-        pass
+    written = _write_batch_table(out, records)
     failed = sum(1 for r in records if not r["ok"])
     cached = sum(1 for r in records if r["cached"])
     print(f"{len(records)} runs ({cached} cached, {failed} failed) -> {', '.join(str(w) for w in written)}")

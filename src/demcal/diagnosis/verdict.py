@@ -4,6 +4,7 @@ module text says what each verdict means)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
@@ -33,7 +34,8 @@ def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]
     used = {t.geometry for t in study.tests.values()}
     out = []
     for name, g in GEOMETRIES.items():
-        if not solvers & set(solvers_running("geometries", name)) or a in g.unsupported_effects or b in g.unsupported_effects:
+        if (not solvers & set(solvers_running("geometries", name)) or a in g.unsupported_effects
+                or b in g.unsupported_effects):
             continue
         ra, rb = set(g.reveals.get(a, ())), set(g.reveals.get(b, ()))
         if (ra or rb) and ra != rb:
@@ -80,6 +82,62 @@ def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
             "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
 
 
+@dataclass(frozen=True)
+class _Reference:
+    """What every candidate is judged against: the baseline's best refit and the study's elements."""
+    names: list[str]
+    n: int  # finite elements
+    p: int  # calibrated parameters
+    tau: np.ndarray  # seed noise per element
+    chi2_0: float  # the baseline's best chi2 (refit or as calibrated)
+    sd_0: float  # its seed-noise sd
+    failing: list[str]  # elements beyond 2 sd now
+    groups: list  # trend groups across conditions
+
+
+def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _Reference) -> dict:
+    names = ref.names
+    row = _hypothesis_row(h, items, calibrated, ref.n, ref.p)
+    best = h.best
+    found = best.magnitude if best is not None else np.zeros(len(h.probe.parameters))
+    # the trend the effect produces: where the refit put it, or at full magnitude when the refit left it off
+    magnitude = found if np.any(found > 0) else np.full(len(found), float(h.probe.magnitudes[-1]))
+    zc = best.z if best is not None else np.full(len(names), math.nan)
+    k = row["parameters_added"]
+    reduction = ref.chi2_0 - row["chi2_after"]
+    own_sd = chi2_noise_sd(zc, ref.tau)
+    noise_sd = math.hypot(ref.sd_0, own_sd)
+    threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
+    seen = h.probe.seen(items)
+    trends = _trend_signatures(ref.groups, items, sens, h.probe, magnitude)
+    beyond = bool(reduction > threshold and seen.any())
+    # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
+    # alone (the seed-noise bar asks whether anything is missing, not which)
+    plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
+    left = zc[np.isfinite(zc)]
+    within_after = bool(row["chi2_after"] <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, max(1, ref.n - ref.p - k))
+                        and np.all(np.abs(left) <= WITHIN_NOISE_Z))
+    per_element = lambda a, j: {names[i]: a[j, :, i].tolist() for i in range(len(names))}  # noqa: E731
+    row.update({
+        "effect": h.name, "physics": EFFECTS[h.name].physics,
+        "magnitude": {n: float(a) for n, a in zip(h.probe.parameters, found)},
+        "parameters": setting(h.name, found),
+        "fraction_explained": max(0.0, reduction) / ref.chi2_0 if ref.chi2_0 > 0 else 0.0,
+        "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
+        "chi2_own_noise_sd": own_sd,
+        "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
+        "matches_trends": all(t["matches"] for t in trends), "trends": trends,
+        "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
+        "not_run_on": sorted(moot_tests(study, h.name)),
+        "probe": {"magnitudes": h.probe.magnitudes.tolist(),
+                  "shift": {par: per_element(h.probe.shift, j) for j, par in enumerate(h.probe.parameters)},
+                  "se": {par: per_element(h.probe.se, j) for j, par in enumerate(h.probe.parameters)},
+                  "failures": h.probe.failures},
+        "fixes": [names[i] for i in range(len(names)) if names[i] in ref.failing and np.isfinite(zc[i])
+                  and abs(zc[i]) <= 2.0]})
+    return row
+
+
 def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items) -> dict:
     r = sens.residual
     finite = np.isfinite(r)
@@ -99,62 +157,21 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
     within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof)
                         and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
     failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
-    groups = trend_groups(study, items)
-    ranked = []
-    for h in hypotheses[1:]:
-        row = _hypothesis_row(h, items, calibrated, n, p)
-        best = h.best
-        found = best.magnitude if best is not None else np.zeros(len(h.probe.parameters))
-        # the trend the effect produces: where the refit put it, or at full magnitude when the refit left it off
-        magnitude = found if np.any(found > 0) else np.full(len(found), float(h.probe.magnitudes[-1]))
-        zc = best.z if best is not None else np.full(len(r), math.nan)
-        k = row["parameters_added"]
-        reduction = chi2_0 - row["chi2_after"]
-        own_sd = chi2_noise_sd(zc, tau)
-        noise_sd = math.hypot(sd_0, own_sd)
-        threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
-        seen = h.probe.seen(items)
-        trends = _trend_signatures(groups, items, sens, h.probe, magnitude)
-        beyond = bool(reduction > threshold and seen.any())
-        # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
-        # alone (the seed-noise bar asks whether anything is missing, not which)
-        plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
-        left = zc[np.isfinite(zc)]
-        within_after = bool(row["chi2_after"] <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, max(1, n - p - k))
-                            and np.all(np.abs(left) <= WITHIN_NOISE_Z))
-        row.update({
-            "effect": h.name, "physics": EFFECTS[h.name].physics,
-            "magnitude": {n: float(a) for n, a in zip(h.probe.parameters, found)},
-            "parameters": setting(h.name, found),
-            "fraction_explained": max(0.0, reduction) / chi2_0 if chi2_0 > 0 else 0.0,
-            "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
-            "chi2_own_noise_sd": own_sd,
-            "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
-            "matches_trends": all(t["matches"] for t in trends), "trends": trends,
-            "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
-            "not_run_on": sorted(moot_tests(study, h.name)),
-            "probe": {"magnitudes": h.probe.magnitudes.tolist(),
-                      "shift": {par: {names[i]: h.probe.shift[k, :, i].tolist() for i in range(len(names))}
-                                for k, par in enumerate(h.probe.parameters)},
-                      "se": {par: {names[i]: h.probe.se[k, :, i].tolist() for i in range(len(names))}
-                             for k, par in enumerate(h.probe.parameters)},
-                      "failures": h.probe.failures},
-            "fixes": [names[i] for i in range(len(names)) if names[i] in failing and np.isfinite(zc[i])
-                      and abs(zc[i]) <= 2.0]})
-        ranked.append(row)
+    ref = _Reference(names, n, p, tau, chi2_0, sd_0, failing, trend_groups(study, items))
+    ranked = [_candidate_row(study, h, items, calibrated, sens, ref) for h in hypotheses[1:]]
     # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
     ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
     ties = _ties(study, ranked, items)
     kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
-            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
-            "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
-            "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
-            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
-            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
-            "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
-            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
-                                         for j, u in enumerate(calibrated)}}
+           "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
+           "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
+           "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
+           "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
+           "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
+           "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
+           "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
+                                        for j, u in enumerate(calibrated)}}
     out["verdict"] = tie_text(out)
     return out
 

@@ -88,17 +88,8 @@ class AngleOfRepose(Geometry):
         c, mat = spec.conds, spec.mat
         r = mat["particle_radius_m"]
         n = int(c["particle_count"])
-        if "size_distribution" in spec.effects and "sieve" in mat:
-            classes = sieve_classes(mat["sieve"])
-        else:
-            classes = size_classes(r, spec.params.get("particle_radius_spread", 0.0)
-                                   if "size_distribution" in spec.effects else 0.0)
-        clumps = "particle_shape" in spec.effects and spec.params["particle_aspect_ratio"] > 1.0
+        classes, clumps, seeds = self._classes(spec)
         per_particle = 2 if clumps else 1
-        seeds = liggghts_seeds(spec.seed, 3 + len(classes))
-        for k, cls in enumerate(classes):
-            cls["seed"] = seeds[3 + k]
-            cls["offset_m"] = cls["radius_m"] * (spec.params["particle_aspect_ratio"] - 1.0) if clumps else 0.0
         r_min = min(cls["radius_m"] for cls in classes)
         r_max = max(cls["radius_m"] + cls["offset_m"] for cls in classes)
         particle_volume = per_particle * sum(cls["number_fraction"] * 4.0 / 3.0 * math.pi * cls["radius_m"]**3
@@ -117,18 +108,13 @@ class AngleOfRepose(Geometry):
             top = fill["funnel_top_m"] + 4 * r_max
             cylinder_height = 0.0
         else:
-            cyl_r = c["cylinder_radius_mm"] * 1e-3
-            if cyl_r < 3 * r_max:
-                raise ResponseError("render_error", "cylinder_radius_mm must be at least 3 particle radii")
-            fill_radius = cyl_r - 1.05 * r_max
-            fill_height = n * particle_volume / (FILL_SOLID_FRACTION * math.pi * fill_radius**2)
-            cylinder_height = fill_height * 1.1 + 4 * r
-            settled_height = n * particle_volume / (0.55 * math.pi * fill_radius**2)
-            lift_distance = 1.3 * settled_height + 4 * r  # the rim must clear the heap's apex
+            fill = self._cylinder(c, n * particle_volume, r, r_max)
+            fill_radius, cylinder_height, lift_distance = (fill.pop(k) for k in ("fill_radius_m", "cylinder_height_m",
+                                                                                  "lift_distance_m"))
+            extra.update(fill)
             lift_speed = c["lift_speed_m_s"]
-            half_width = max(1.3 * heap_radius, 2.0 * cyl_r) + 4 * r
+            half_width = max(1.3 * heap_radius, 2.0 * c["cylinder_radius_mm"] * 1e-3) + 4 * r
             top = cylinder_height + lift_distance + 4 * r
-            extra.update({"fill_bottom_m": 1.05 * r_max, "fill_top_m": fill_height + 1.05 * r_max})
         dt = c["timestep_rayleigh_fraction"] * rayleigh_time_s(
             r_min, mat["density_kg_m3"], mat["youngs_modulus_Pa"], mat["poisson_ratio"])
         check_steps = max(100, int(round(c["settle_check_interval_s"] / dt)))
@@ -157,6 +143,35 @@ class AngleOfRepose(Geometry):
         }
 
     @staticmethod
+    def _classes(spec) -> tuple[list[dict], bool, list[int]]:
+        """The size classes (a sieve table, a uniform spread or one size), whether particles are clumps,
+        and the seeds (three for the deck, one per class)."""
+        if "size_distribution" in spec.effects and "sieve" in spec.mat:
+            classes = sieve_classes(spec.mat["sieve"])
+        else:
+            classes = size_classes(spec.mat["particle_radius_m"], spec.params.get("particle_radius_spread", 0.0)
+                                   if "size_distribution" in spec.effects else 0.0)
+        clumps = "particle_shape" in spec.effects and spec.params["particle_aspect_ratio"] > 1.0
+        seeds = liggghts_seeds(spec.seed, 3 + len(classes))
+        for k, cls in enumerate(classes):
+            cls["seed"] = seeds[3 + k]
+            cls["offset_m"] = cls["radius_m"] * (spec.params["particle_aspect_ratio"] - 1.0) if clumps else 0.0
+        return classes, clumps, seeds
+
+    @staticmethod
+    def _cylinder(c, solid_volume: float, r: float, r_max: float) -> dict:
+        """The lifted cylinder: its fill, its height and how far it is lifted."""
+        cyl_r = c["cylinder_radius_mm"] * 1e-3
+        if cyl_r < 3 * r_max:
+            raise ResponseError("render_error", "cylinder_radius_mm must be at least 3 particle radii")
+        fill_radius = cyl_r - 1.05 * r_max
+        fill_height = solid_volume / (FILL_SOLID_FRACTION * math.pi * fill_radius**2)
+        settled_height = solid_volume / (0.55 * math.pi * fill_radius**2)
+        return {"fill_radius_m": fill_radius, "cylinder_height_m": fill_height * 1.1 + 4 * r,
+                "lift_distance_m": 1.3 * settled_height + 4 * r,  # the rim must clear the heap's apex
+                "fill_bottom_m": 1.05 * r_max, "fill_top_m": fill_height + 1.05 * r_max}
+
+    @staticmethod
     def _funnel(c, solid_volume: float, r_max: float) -> dict:
         top_r, out_r = c["funnel_top_diameter_mm"] * 5e-4, c["funnel_outlet_diameter_mm"] * 5e-4
         height, outlet = c["funnel_height_mm"] * 1e-3, c["outlet_height_mm"] * 1e-3
@@ -169,8 +184,9 @@ class AngleOfRepose(Geometry):
         z_low, z_high = outlet + 1.05 * r_max, outlet + height - 1.05 * r_max
         capacity = math.pi * (z_high - z_low) * (low_r**2 + low_r * high_r + high_r**2) / 3
         if FILL_SOLID_FRACTION * capacity < solid_volume:
-            raise ResponseError("render_error", f"the funnel holds about {FILL_SOLID_FRACTION * capacity / solid_volume:.0%}"
-                                " of particle_count at insertion: make it larger or use fewer particles")
+            held = FILL_SOLID_FRACTION * capacity / solid_volume
+            raise ResponseError("render_error", f"the funnel holds about {held:.0%} of particle_count at insertion: "
+                                "make it larger or use fewer particles")
         baffle_half_x, baffle_half_y = 3.0 * out_r, 1.7 * out_r  # wine lees: 100 x 55 mm under a 33-mm outlet
         pull = 2 * baffle_half_x + 2 * r_max  # until the baffle has cleared the outlet
         return {"fill_radius_low_m": low_r, "fill_radius_m": high_r, "fill_bottom_m": z_low, "fill_top_m": z_high,
@@ -183,8 +199,9 @@ class AngleOfRepose(Geometry):
         if ctx["funnel"]:
             return {"funnel.stl": frustum_stl(ctx["funnel_outlet_radius_m"], ctx["funnel_top_radius_m"],
                                               ctx["funnel_bottom_m"], ctx["funnel_top_m"], name="funnel"),
-                    "baffle.stl": rectangle_stl(-ctx["baffle_half_x_m"], ctx["baffle_half_x_m"], -ctx["baffle_half_y_m"],
-                                                ctx["baffle_half_y_m"], ctx["baffle_z_m"], name="baffle")}
+                    "baffle.stl": rectangle_stl(-ctx["baffle_half_x_m"], ctx["baffle_half_x_m"],
+                                                -ctx["baffle_half_y_m"], ctx["baffle_half_y_m"], ctx["baffle_z_m"],
+                                                name="baffle")}
         return {"cylinder.stl": cylinder_stl(spec.conds["cylinder_radius_mm"] * 1e-3, ctx["cylinder_height_m"])}
 
     def responses(self, raw, spec) -> dict:

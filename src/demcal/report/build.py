@@ -64,14 +64,7 @@ def _ladder(record: StudyRecord) -> dict | None:
             "versions": [ladder_row(v.number, v.study, v.comparison) for v in record.versions]}
 
 
-def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:
-    record = collect(study, runs=runs, workers=workers, quiet=quiet)
-    folder = output_folder(study.outputs, REPORT_DIR)
-    _fresh(folder)
-    w = _Writer(folder)
-    sections = []
-
-    # --- comparison
+def _comparison_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Model against measurement",
                 "Every test of the study at each model version's calibrated parameters, with seeds "
                 "1001… (the verification and comparison seeds).")
@@ -83,45 +76,49 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
     if not s.parts:
         s.parts.append("<p>No comparison yet: run <code>demcal compare STUDY</code> (or the report without "
                        "--no-runs).</p>")
-    sections.append(s)
+    return s
 
-    # --- calibration result
+
+def _calibration_section(w: _Writer, record: StudyRecord, study: Study) -> Section:
+    s = Section(f"Calibration ({record.method or 'doe'})")
     if record.summary:
-        s = Section(f"Calibration ({record.method or 'doe'})")
         w.table(s, "calibrated_parameters", "Calibrated parameters", tb.parameters_table(record.summary, study))
         w.table(s, "verification", "Verification runs (new seeds)", tb.verification_table(record.summary))
         if record.summary.get("stopped"):
             s.parts.append(f"<p>Stopped: {html.escape(str(record.summary['stopped']))}</p>")
-        sections.append(s)
+    return s
 
-    # --- DoE chain
+
+def _screening_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Screening and steepest ascent")
     w.figs(s, cf.pareto_figures(record, folder) + cf.ascent_figure(record, folder))
     for target, anova in record.anovas("screen").items():
         w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
     w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
-    if s.parts:
-        sections.append(s)
+    return s
+
+
+def _surface_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Response surface")
     w.figs(s, cf.rsm_figures(record, folder))
     for target, anova in record.anovas("rsm").items():
         w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
                 tb.anova_table(anova), "; ".join(anova.get("notes", [])))
         w.table(s, f"fit_rsm_{fg.slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
-    if s.parts:
-        sections.append(s)
+    return s
 
-    # --- optimisation
+
+def _optimisation_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Optimisation")
     w.figs(s, cf.optimisation_figures(record, folder) + cf.surrogate_figure(record, folder))
     trials = record.table("optuna_trials")
     if trials is not None and "objective" in trials:
         w.table(s, "best_trials", "The ten best trials", trials.sort_values("objective").head(10))
     w.table(s, "surrogate_rounds", "Surrogate rounds", record.table("surrogate_rounds"))
-    if s.parts:
-        sections.append(s)
+    return s
 
-    # --- diagnosis
+
+def _diagnosis_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Diagnosis: what the model lacks")
     ladder = _ladder(record)
     w.figs(s, fg.diagnosis_figure(record, folder) + fg.ladder_figure(ladder, folder))
@@ -131,10 +128,10 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
         w.table(s, "diagnosis_candidates", "Candidate effects, ranked", tb.candidates_table(record.diagnosis))
     if ladder:
         w.table(s, "ladder", "Model versions (the error ladder)", tb.ladder_table(ladder))
-    if s.parts:
-        sections.append(s)
+    return s
 
-    # --- 3-D final states
+
+def _final_states_section(w: _Writer, record: StudyRecord, study: Study, folder: Path) -> Section:
     s = Section("Final states (3-D)", "Off-screen renders of each test's first comparison run of the current "
                                       "version; the .vtp files next to them open in ParaView.")
     current = record.versions[-1] if record.versions else None
@@ -142,13 +139,25 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
         runs_ = [r for r in (current.runs.get(test.name, []) if current else []) if r.ok]
         if runs_:
             w.figs(s, [render_final_state(runs_[0].run_dir, test.geometry, test.name, f"v{current.number}", folder)])
-    if s.parts:
-        sections.append(s)
+    return s
 
+
+def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:
+    record = collect(study, runs=runs, workers=workers, quiet=quiet)
+    folder = output_folder(study.outputs, REPORT_DIR)
+    _fresh(folder)
+    w = _Writer(folder)
+    # the comparison section always shows (it says how to get one); the others only when they hold something
+    sections = [_comparison_section(w, record, folder)]
+    sections += [s for s in (_calibration_section(w, record, study), _screening_section(w, record, folder),
+                             _surface_section(w, record, folder), _optimisation_section(w, record, folder),
+                             _diagnosis_section(w, record, folder), _final_states_section(w, record, study, folder))
+                 if s.parts]
     summary_lines = [f"study <b>{html.escape(study.name)}</b>: {html.escape(study.description)}",
                      f"model: {html.escape(study.model.contact_law)} + "
                      f"[{html.escape(', '.join(study.model.effects))}], {len(record.versions)} version(s)",
-                     f"tests: {html.escape(', '.join(f'{t.name} ({t.geometry}, {t.solver})' for t in study.tests.values()))}",
+                     "tests: " + html.escape(", ".join(f"{t.name} ({t.geometry}, {t.solver})"
+                                                       for t in study.tests.values())),
                      f"solver runs started for this report: {record.solver_runs} (the rest came from the store)"]
     summary_lines += [html.escape(note) for note in record.notes]
     page = folder / "report.html"

@@ -186,22 +186,20 @@ def parameter_importances(study) -> dict[str, np.ndarray]:
     return {k: np.array([imp[k] for imp in by_seed]) for k in by_seed[0]}
 
 
-def optimisation_figures(record: StudyRecord, folder: Path) -> list[Figure]:
-    study, trials = _optuna_trials(record)
-    if not trials:
-        return []
-    out = []
+def _history_figure(trials, values: np.ndarray, folder: Path) -> Figure:
     numbers = np.array([t.number for t in trials])
-    values = np.array([t.value for t in trials])
     fig, ax = plt.subplots(figsize=(7, 3.8))
     ax.semilogy(numbers, values, "o", ms=4, alpha=0.6, label="trial")
     ax.semilogy(numbers, np.minimum.accumulate(values), "r-", lw=2, label="best so far")
     ax.set_xlabel("trial")
     ax.set_ylabel("objective (Σ scaled errors²)")
     ax.legend()
-    out.append(save(fig, folder, Figure(
+    return save(fig, folder, Figure(
         "optimisation", "optuna_history", "Optimisation history",
-        "The objective of every completed trial and the best so far.")))
+        "The objective of every completed trial and the best so far."))
+
+
+def _parallel_figure(record: StudyRecord, trials, values: np.ndarray, folder: Path) -> Figure:
     names = sorted({k for t in trials for k in t.params})
     settings = record.study.parameters
     matrix = np.zeros((len(trials), len(names)))
@@ -226,33 +224,46 @@ def optimisation_figures(record: StudyRecord, folder: Path) -> list[Figure]:
     ax.set_ylabel("position in its range (0 low, 1 high; log10 for log ranges)", fontsize=8)
     if norm:
         fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="objective (deviation)")
-    out.append(save(fig, folder, Figure(
+    return save(fig, folder, Figure(
         "optimisation", "optuna_parallel", "Trials in parallel coordinates",
         "Every trial as a line through its parameter values, coloured by its objective (the thesis's "
-        "figure 4.24): the best trials (yellow) show where the parameters are pinned down.")))
-    if len(trials) >= 4 and len(names) >= 2:
-        try:
-            values = parameter_importances(study)
-        except (RuntimeError, ValueError) as exc:  # too few distinct trials for the forest
-            values = {}
-            print(f"report: parameter importances skipped: {exc}")
-        if values:
-            items = sorted(values.items(), key=lambda kv: kv[1].mean())
-            means = np.array([v.mean() for _, v in items])
-            spread = np.array([[m - v.min() for (_, v), m in zip(items, means)],
-                               [v.max() - m for (_, v), m in zip(items, means)]])
-            fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(items) + 1.4))
-            ax.barh([short(k) for k, _ in items], means, xerr=spread, color="tab:green", capsize=3)
-            for y, (m, top) in enumerate(zip(means, means + spread[1])):
-                ax.text(top, y, f"  {m:.2f}", va="center", fontsize=7)
-            ax.set_xlim(0, 1.15 * float((means + spread[1]).max()))
-            ax.set_xlabel(f"importance (fANOVA, sums to 1): mean of {len(IMPORTANCE_SEEDS)} forest seeds, min-max",
-                          fontsize=8)
-            out.append(save(fig, folder, Figure(
-                "optimisation", "optuna_importance", "Parameter importances",
-                f"How much of the objective's variation over the {len(trials)} trials each parameter explains "
-                f"(fANOVA). The forest is random: bars are the mean over seeds {IMPORTANCE_SEEDS[0]}-"
-                f"{IMPORTANCE_SEEDS[-1]}, whiskers their range; wide whiskers mean too few trials to rank.")))
+        "figure 4.24): the best trials (yellow) show where the parameters are pinned down."))
+
+
+def _importance_figure(study, trials, folder: Path) -> list[Figure]:
+    try:
+        values = parameter_importances(study)
+    except (RuntimeError, ValueError) as exc:  # too few distinct trials for the forest
+        print(f"report: parameter importances skipped: {exc}")
+        return []
+    if not values:
+        return []
+    items = sorted(values.items(), key=lambda kv: kv[1].mean())
+    means = np.array([v.mean() for _, v in items])
+    spread = np.array([[m - v.min() for (_, v), m in zip(items, means)],
+                       [v.max() - m for (_, v), m in zip(items, means)]])
+    fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(items) + 1.4))
+    ax.barh([short(k) for k, _ in items], means, xerr=spread, color="tab:green", capsize=3)
+    for y, (m, top) in enumerate(zip(means, means + spread[1])):
+        ax.text(top, y, f"  {m:.2f}", va="center", fontsize=7)
+    ax.set_xlim(0, 1.15 * float((means + spread[1]).max()))
+    ax.set_xlabel(f"importance (fANOVA, sums to 1): mean of {len(IMPORTANCE_SEEDS)} forest seeds, min-max",
+                  fontsize=8)
+    return [save(fig, folder, Figure(
+        "optimisation", "optuna_importance", "Parameter importances",
+        f"How much of the objective's variation over the {len(trials)} trials each parameter explains "
+        f"(fANOVA). The forest is random: bars are the mean over seeds {IMPORTANCE_SEEDS[0]}-"
+        f"{IMPORTANCE_SEEDS[-1]}, whiskers their range; wide whiskers mean too few trials to rank."))]
+
+
+def optimisation_figures(record: StudyRecord, folder: Path) -> list[Figure]:
+    study, trials = _optuna_trials(record)
+    if not trials:
+        return []
+    values = np.array([t.value for t in trials])
+    out = [_history_figure(trials, values, folder), _parallel_figure(record, trials, values, folder)]
+    if len(trials) >= 4 and len({k for t in trials for k in t.params}) >= 2:
+        out += _importance_figure(study, trials, folder)
     return out
 
 

@@ -19,8 +19,35 @@ def parse_calibration(ck: Checker, data: Any, parameters: dict, tests: dict) -> 
                                    *sub_tables, "max_failed_fraction"),
             required=("targets",))
     method = ck.choice(table.get("method", DEFAULT_METHOD), "calibration.method", tuple(METHODS)) or DEFAULT_METHOD
+    targets = _targets(ck, table.get("targets", []), method, tests)
+    calibrated = [n for n, p in parameters.items() if p.calibrated]
+    factors = table.get("factors", calibrated)
+    if not isinstance(factors, list):
+        ck.add("calibration.factors", "must be a list of parameter names", ", ".join(calibrated))
+        factors = []
+    for i, name in enumerate(factors):
+        if name not in calibrated:
+            ck.add(f"calibration.factors[{i}]", f"'{name}' is not a parameter with a calibration range"
+                   + did_you_mean(str(name), calibrated), ", ".join(calibrated))
+    if len(factors) < 1:
+        ck.add("calibration.factors", "at least one parameter needs a {low, high} range to calibrate")
+    tables = {key: parse_subtable(ck, table, key, settings)
+              for m in METHODS.values() for key, settings in m.tables.items()}
+    ints = {}
+    for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
+        ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
+                              integer=True)
+    failed = ck.number(table.get("max_failed_fraction", base.max_failed_fraction), "calibration.max_failed_fraction",
+                       Bound(0.0, 1.0))
+    return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
+                             ints["verify_replicates"] or 1, ints["workers"] or 0,
+                             failed if failed is not None else base.max_failed_fraction, tables)
+
+
+def _targets(ck: Checker, raw_targets: Any, method: str, tests: dict) -> list[tuple[str, str]]:
+    """The targets as (test, observable); each one that names no scalar measurement the method can fit is
+    a problem of its own."""
     targets = []
-    raw_targets = table.get("targets", [])
     if not isinstance(raw_targets, list) or not raw_targets:
         ck.add("calibration.targets", "must be a non-empty list of \"test.observable\" names")
         raw_targets = []
@@ -49,25 +76,4 @@ def parse_calibration(ck: Checker, data: Any, parameters: dict, tests: dict) -> 
                    ", ".join(f"{test}.{m}" for m in scalars) or "add a measurement to the test first")
             continue
         targets.append((test, observable))
-    calibrated = [n for n, p in parameters.items() if p.calibrated]
-    factors = table.get("factors", calibrated)
-    if not isinstance(factors, list):
-        ck.add("calibration.factors", "must be a list of parameter names", ", ".join(calibrated))
-        factors = []
-    for i, name in enumerate(factors):
-        if name not in calibrated:
-            ck.add(f"calibration.factors[{i}]", f"'{name}' is not a parameter with a calibration range"
-                   + did_you_mean(str(name), calibrated), ", ".join(calibrated))
-    if len(factors) < 1:
-        ck.add("calibration.factors", "at least one parameter needs a {low, high} range to calibrate")
-    tables = {key: parse_subtable(ck, table, key, settings)
-              for m in METHODS.values() for key, settings in m.tables.items()}
-    ints = {}
-    for key, low in (("replicates", 1.0), ("verify_replicates", 1.0), ("workers", 0.0)):
-        ints[key] = ck.number(table.get(key, getattr(base, key)), f"calibration.{key}", Bound(low, 1000.0),
-                              integer=True)
-    failed = ck.number(table.get("max_failed_fraction", base.max_failed_fraction), "calibration.max_failed_fraction",
-                       Bound(0.0, 1.0))
-    return CalibrationConfig(method, tuple(targets), tuple(factors), ints["replicates"] or 1,
-                             ints["verify_replicates"] or 1, ints["workers"] or 0,
-                             failed if failed is not None else base.max_failed_fraction, tables)
+    return targets
