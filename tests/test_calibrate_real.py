@@ -55,6 +55,7 @@ def failed_runs(folder) -> list[str]:
     return [f"{r['key']}: {f}" for r in records for f in r["previous_failures"] + [r["failure"]] if f]
 
 
+@pytest.mark.slow
 def test_calibrate_recovers_hidden_point_and_reruns_from_cache(tmp_path):
     # the "measurement": the model itself at the hidden point (a throw-away study folder)
     probe = write_study(tmp_path / "probe", DROP_STUDY.replace("MEASURED", "0.5"))

@@ -25,7 +25,7 @@ import tomlkit
 
 from conftest import REPO, demcal
 
-pytestmark = pytest.mark.solver
+pytestmark = [pytest.mark.solver, pytest.mark.slow]
 
 CASES = REPO / "benchmarks" / "diagnosis_cases"
 

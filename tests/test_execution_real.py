@@ -225,6 +225,7 @@ def test_no_listening_socket_during_a_solver_run(tmp_path, solver):
     assert samples > 0, "the solver process was never seen running"
 
 
+@pytest.mark.slow
 def test_a_calibration_killed_mid_stage_resumes_to_the_uninterrupted_summary(tmp_path):
     from test_calibrate_real import DROP_STUDY as CALIBRATION_STUDY
     study_text = CALIBRATION_STUDY.replace("MEASURED", "0.6")

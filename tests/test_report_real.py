@@ -108,6 +108,7 @@ alpha = 0.05
 
 @pytest.mark.solver
 @pytest.mark.browser
+@pytest.mark.slow
 def test_report_of_a_doe_calibration_shows_every_figure_in_a_browser(tmp_path):
     study = write_study(tmp_path / "report-demo", STUDY)
     x = np.linspace(0.0, 1.0, 21)
