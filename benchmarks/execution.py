@@ -23,36 +23,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
-import signal
-import threading
 import os
+import random
 import resource
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from pathlib import Path
 
 from demcal.runs.runner import processes_working_in
+from studies import GLASS_BEADS, hertz_mindlin
 
 REPO = Path(__file__).resolve().parents[1]
 
 STUDY = """
 [study]
 name = "bench-incline"
-[material]
-density_kg_m3 = 2500.0
-poisson_ratio = 0.3
-youngs_modulus_Pa = 5.0e6
-particle_radius_m = 0.0015
-[model]
-contact_law = "hertz_mindlin"
-effects = ["rolling_resistance"]
-[parameters]
+""" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + """[parameters]
 friction_pp = 0.5
 friction_pw = { low = 0.1, high = 0.7 }
 restitution_pp = 0.5
@@ -136,6 +129,7 @@ def parallel(root: Path, repeats: int) -> list[tuple[float, float]]:
 def solver_alone_parallel(root: Path, offset: int) -> tuple[float, float]:
     """The control: the same 8 decks run by the solver alone, one at a time and then two at a time."""
     from concurrent.futures import ThreadPoolExecutor
+
     from demcal.runs.runner import launch, render_files
     from demcal.solvers import SOLVERS
     from demcal.study import load

@@ -23,6 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from studies import GLASS_BEADS, hertz_mindlin
+
 HIDDEN = {"restitution_pw": 0.55, "friction_pw": 0.35, "rolling_friction_pw": 0.08}
 STDS = {("drop", "restitution_velocity"): 0.01, ("incline", "sliding_onset_angle_deg"): 0.5,
         ("incline", "rolling_onset_angle_deg"): 0.5}
@@ -30,15 +32,7 @@ STDS = {("drop", "restitution_velocity"): 0.01, ("incline", "sliding_onset_angle
 STUDY = """
 [study]
 name = "efficiency"
-[material]
-density_kg_m3 = 2500.0
-poisson_ratio = 0.3
-youngs_modulus_Pa = 5.0e6
-particle_radius_m = 0.0015
-[model]
-contact_law = "hertz_mindlin"
-effects = ["rolling_resistance"]
-[parameters]
+""" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + """[parameters]
 restitution_pw = { low = 0.3, high = 0.8 }
 friction_pw = { low = 0.2, high = 0.6 }
 rolling_friction_pw = { low = 0.0, high = 0.2 }

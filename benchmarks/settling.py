@@ -22,6 +22,7 @@ from pathlib import Path
 
 from demcal.runs.runner import execute
 from demcal.study import load
+from studies import GLASS_BEADS, hertz_mindlin
 
 MATERIALS = {
     "no rolling resistance": ("[]", ""),
@@ -31,15 +32,7 @@ MATERIALS = {
 
 
 def study_text(effects: str, extra: str, particles: int, mode: str, settle_time: float, speed: float) -> str:
-    return textwrap.dedent(f"""
-    [material]
-    density_kg_m3 = 2500.0
-    poisson_ratio = 0.3
-    youngs_modulus_Pa = 5.0e6
-    particle_radius_m = 0.0015
-    [model]
-    contact_law = "hertz_mindlin"
-    effects = {effects}
+    return GLASS_BEADS + hertz_mindlin(effects) + textwrap.dedent(f"""
     [parameters]
     friction_pp = 0.5
     friction_pw = 0.5

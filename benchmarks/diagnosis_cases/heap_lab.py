@@ -26,17 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
-DENSITY = 2500.0
-YOUNG_PA = 5.0e6
-POISSON = 0.3
-WALL_YOUNG_PA = 2.0e11
-RESTITUTION = 0.5
+from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, run_liggghts
+
 FLOOR_ROLLING = 0.3
 
 
@@ -198,14 +194,8 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--work", type=Path, required=True)
     a = p.parse_args()
-    a.work.mkdir(parents=True, exist_ok=True)
     text, files = deck(a)
-    (a.work / "in.heap").write_text(text)
-    for name, content in files.items():
-        (a.work / name).write_text(content)
-    with open(a.work / "log.txt", "w") as log:
-        subprocess.run(["liggghts", "-in", "in.heap", "-screen", "/dev/null", "-log", "liggghts.log"], cwd=a.work,
-                       stdout=log, stderr=subprocess.STDOUT, check=True)
+    run_liggghts(a.work, "in.heap", text, files)
     rows = []
     lines = (a.work / "heap.dump").read_text().splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS")) + 1

@@ -19,17 +19,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
-DENSITY = 2500.0
-YOUNG_PA = 5.0e6
-POISSON = 0.3
-WALL_YOUNG_PA = 2.0e11
-RESTITUTION = 0.5
+from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, run_liggghts
 
 
 def plate(half_x: float, half_y: float) -> str:
@@ -138,14 +133,8 @@ def main() -> int:
     for unused in ("--rolling-pp", "--cohesion-J-m3", "--size-spread", "--lift-speed-m-s"):
         p.add_argument(unused, type=float, default=0.0)
     a = p.parse_args()
-    a.work.mkdir(parents=True, exist_ok=True)
     text, files, rate = deck(a)
-    (a.work / "in.table").write_text(text)
-    for name, content in files.items():
-        (a.work / name).write_text(content)
-    with open(a.work / "log.txt", "w") as log:
-        subprocess.run(["liggghts", "-in", "in.table", "-screen", "/dev/null", "-log", "liggghts.log"], cwd=a.work,
-                       stdout=log, stderr=subprocess.STDOUT, check=True)
+    run_liggghts(a.work, "in.table", text, files)
     rows = np.array([[float(v) for v in line.split()[1:]] for line in (a.work / "table.txt").read_text().splitlines()
                      if line.startswith("TABLE")])
     sliding, rolling = onsets(rows, rate, a.radius_mm * 1e-3)
