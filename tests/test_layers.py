@@ -26,6 +26,7 @@ LAYERS = [
     ["calibrate", "diagnosis"],
     ["versions", "scaffold"],
     ["report"],
+    ["api"],  # the Python face: the library calls the command line makes, results as objects
     ["cli", "__main__", "__init__"],
 ]
 SIBLINGS: set[tuple[str, str]] = set()  # (importer, imported) allowed on one floor; none today

@@ -4,26 +4,23 @@ from __future__ import annotations
 import json
 import sys
 
-from ..errors import Problem, StudyInvalid
 from .common import EXIT_OK, EXIT_RUN_FAILED
 
 
 def cmd_calibrate(args) -> int:
+    from ..api import load
     from ..calibrate.anova import ModelError
     from ..calibrate.registry import ENGINES
-    from ..study import load
-    study = load(args.study)
-    if study.calibration is None:
-        raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
-                                    "targets = [\"test.observable\"], see README")])
-    engine = ENGINES[study.calibration.method]
+    face = load(args.study)
+    study = face.definition()
     try:
-        summary = engine(study, workers=args.workers, quiet=args.quiet).run(until=args.stage)
+        summary = face.calibrate(args.stage, args.workers, args.quiet)
     except ModelError as exc:  # the runs are kept in the store: a larger design reuses them
         print(f"error: {study.file}: calibration: {exc}", file=sys.stderr)
         return EXIT_RUN_FAILED
+    engine = ENGINES[study.calibration.method]  # calibrate() refused a study without one
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(json.dumps(summary.to_json(), default=float))
         return EXIT_OK
     for line in engine.describe(summary):
         print(line)
@@ -52,12 +49,12 @@ def print_verification_and_runs(summary: dict) -> None:
 
 
 def cmd_uncertainty(args) -> int:
-    from ..calibrate.uncertainty import parameter_uncertainty
-    from ..study import load
-    study = load(args.study)
-    result = parameter_uncertainty(study, args.replicates, args.workers, args.quiet)
+    from ..api import load
+    face = load(args.study)
+    study = face.definition()
+    result = face.uncertainty(args.replicates, args.workers, args.quiet)
     if args.json:
-        print(json.dumps(result, default=float))
+        print(json.dumps(result.to_json(), default=float))
         return EXIT_OK
     print(f"parameter uncertainty of {study.name} (at {result['parameters_from']})")
     names = list(result["parameters"])

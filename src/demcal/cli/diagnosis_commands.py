@@ -8,13 +8,13 @@ from .common import EXIT_OK, fmt, study_folder
 
 
 def cmd_compare(args) -> int:
-    from ..diagnosis.compare import compare
-    from ..study import load
+    from ..api import load
     from ..versions import current_version
-    study = load(args.study)
-    result = compare(study, args.replicates, args.workers, args.quiet)
+    face = load(args.study)
+    study = face.definition()
+    result = face.compare(args.replicates, args.workers, args.quiet)
     if args.json:
-        print(json.dumps(result, default=float))
+        print(json.dumps(result.to_json(), default=float))
         return EXIT_OK
     t = result["totals"]
     print(f"compare {study.name} (version {current_version(study.folder)}, effects: "
@@ -45,13 +45,13 @@ def cmd_compare(args) -> int:
 
 
 def cmd_diagnose(args) -> int:
-    from ..diagnosis.diagnose import diagnose
-    from ..study import load
-    study = load(args.study)
+    from ..api import load
+    face = load(args.study)
+    study = face.definition()
     candidates = [c.strip() for c in args.candidates.split(",")] if args.candidates else None
-    d = diagnose(study, args.replicates, args.workers, args.quiet, candidates=candidates)
+    d = face.diagnose(args.replicates, candidates, args.workers, args.quiet)
     if args.json:
-        print(json.dumps(d, default=float))
+        print(json.dumps(d.to_json(), default=float))
         return EXIT_OK
     b = d["baseline"]
     print(f"diagnose {study.name} (effects: {', '.join(d['effects']) or 'none'}): weighted error now "
@@ -86,8 +86,8 @@ def _print_diagnosis_footer(result: dict, study) -> None:
 
 
 def cmd_add_effect(args) -> int:
-    from ..versions import add_effect
-    change = add_effect(study_folder(args), args.effect, args.range)
+    from ..api import load
+    change = load(study_folder(args)).add_effect(args.effect, args.range)
     print(f"effect {change['effect']} switched on: version {change['version']} (the previous version is kept in "
           f"{change['archived']})")
     for name, entry in change["parameters"].items():
@@ -99,10 +99,10 @@ def cmd_add_effect(args) -> int:
 
 
 def cmd_ladder(args) -> int:
-    from ..versions import ladder
-    result = ladder(study_folder(args), args.replicates, args.workers, args.quiet)
+    from ..api import load
+    result = load(study_folder(args)).ladder(args.replicates, args.workers, args.quiet)
     if args.json:
-        print(json.dumps(result, default=float))
+        print(json.dumps(result.to_json(), default=float))
         return EXIT_OK
     print(f"error ladder of {result['study']}")
     print(f"  {'v':>2s}  {'effects':32s} {'params':>6s} {'weighted error':>14s} {'worst |z|':>9s} {'AIC':>9s} "
@@ -120,12 +120,12 @@ def cmd_ladder(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from ..report import write_report
-    from ..study import load
-    study = load(args.study)
-    result = write_report(study, runs=not args.no_runs, workers=args.workers, quiet=args.quiet)
+    from ..api import load
+    face = load(args.study)
+    study = face.definition()
+    result = face.report(runs=not args.no_runs, workers=args.workers, quiet=args.quiet)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result.to_json()))
         return EXIT_OK
     folder = Path(result["report"]).parent
     print(f"report {study.name}: {len(result['figures'])} figures, {len(result['tables'])} tables "

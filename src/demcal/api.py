@@ -1,0 +1,176 @@
+"""The Python face of demcal, for notebooks and scripts: the library calls the command line makes, with
+results as objects (`.to_json()` for the dict the CLI prints with --json, `.to_pandas()` for a table).
+
+    import demcal
+    study = demcal.load("studies/quickstart")
+    run = study.run("repose", friction_pp=0.6)          # one run, or its stored copy
+    run.responses["angle_of_repose_deg"]
+    study.calibrate()                                    # the study's [calibration] method
+    study.compare().to_pandas()                          # measured against simulated, with z
+    study.diagnose().to_pandas()                         # candidate effects, ranked
+    study.add_effect("cohesion"); study.calibrate(); study.ladder().to_pandas()
+
+The study is read again from its file at every call, so that a version made by `add_effect` (or an edit
+of study.toml) is what the next call uses. Bad input raises demcal.errors.DemcalError (StudyInvalid lists
+every problem), before any solver is started.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .core.result import responses_to_json
+from .errors import DemcalError, Problem, StudyInvalid
+
+
+@dataclass(frozen=True)
+class Result(Mapping):
+    """A command's result: reads as the dict the CLI prints with --json (result["totals"]), and as a table."""
+    kind: str
+    data: dict
+    rows_key: str | None = None  # the list of records that to_pandas() tabulates
+    columns: tuple[str, ...] = ()  # the columns worth a first look (all columns when empty)
+
+    def __getitem__(self, key: str) -> Any:
+        return self.data[key]
+
+    def __iter__(self):
+        return iter(self.data)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def to_json(self) -> dict:
+        return self.data
+
+    def to_pandas(self) -> pd.DataFrame:
+        rows = self.data.get(self.rows_key, []) if self.rows_key else [self.data]
+        if isinstance(rows, Mapping):  # {name: record}: one row per name
+            rows = [{"name": name, **(value if isinstance(value, Mapping) else {"value": value})}
+                    for name, value in rows.items()]
+        frame = pd.DataFrame(rows)
+        keep = [c for c in self.columns if c in frame.columns]
+        return frame[keep] if keep else frame
+
+    def __repr__(self) -> str:
+        return f"<demcal {self.kind}: {', '.join(list(self.data)[:8])}{', …' if len(self.data) > 8 else ''}>"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One solver run (or its stored copy): its key in the store, whether it worked, its responses."""
+    test: str
+    key: str
+    ok: bool
+    cached: bool
+    responses: dict
+    failure: dict | None
+    run_dir: Path | None
+    wall_time_s: float
+    warnings: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {"test": self.test, "key": self.key, "ok": self.ok, "cached": self.cached,
+                "responses": responses_to_json(self.responses), "failure": self.failure,
+                "run_dir": str(self.run_dir) if self.run_dir else None, "wall_time_s": self.wall_time_s,
+                "warnings": self.warnings}
+
+    def to_pandas(self) -> pd.Series:
+        """The scalar responses (a curve is in .responses)."""
+        return pd.Series({k: v for k, v in self.responses.items() if isinstance(v, (int, float))}, name=self.test)
+
+
+class Study:
+    """A study folder: its tests, and the commands of the command line as methods."""
+
+    def __init__(self, path: str | Path):
+        from .study import load as load_study
+        self.path = Path(path)
+        self.folder = self.path.parent if self.path.suffix == ".toml" else self.path
+        load_study(self.path)  # every problem of the file now, before anything runs
+
+    def definition(self):
+        """The validated study as demcal reads it now (demcal.study.Study)."""
+        from .study import load as load_study
+        return load_study(self.path)
+
+    @property
+    def name(self) -> str:
+        return self.definition().name
+
+    @property
+    def tests(self) -> list[str]:
+        return list(self.definition().tests)
+
+    def __repr__(self) -> str:
+        study = self.definition()
+        return (f"<demcal study {study.name!r}: tests {', '.join(study.tests)}; model {study.model.contact_law} + "
+                f"[{', '.join(study.model.effects)}]>")
+
+    def run(self, test: str, seed: int = 1, timeout_s: float | None = None, **parameters: float) -> Run:
+        """One run of `test` at the study's parameters with `parameters` overriding them (as --set)."""
+        from .runs.executors import Job, run_job
+        study = self.definition()
+        spec_test = study.test(test)
+        spec = study.spec(spec_test.name, parameters, seed)  # validates every value: nothing runs on bad input
+        result = run_job(Job(spec, study.store, study.folder, timeout_s or spec_test.timeout_s))
+        return Run(spec_test.name, result.key, result.ok, result.cached, dict(result.responses),
+                   result.failure.to_json() if result.failure else None, result.run_dir, result.wall_time_s,
+                   list(result.warnings))
+
+    def calibrate(self, stage: str = "verify", workers: int | None = None, quiet: bool = True) -> Result:
+        """The study's [calibration] method to `stage` (the DoE chain's screen, ascent, rsm or verify)."""
+        from .calibrate.registry import ENGINES
+        study = self.definition()
+        if study.calibration is None:
+            raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
+                                        "targets = [\"test.observable\"], see README")])
+        summary = ENGINES[study.calibration.method](study, workers=workers, quiet=quiet).run(until=stage)
+        return Result("calibration", summary, "calibrated")
+
+    def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+        """Every test at the calibrated parameters: measured against simulated, z, trends."""
+        from .diagnosis.compare import compare
+        return Result("comparison", compare(self.definition(), replicates, workers, quiet), "elements",
+                      ("element", "unit", "measured", "measured_std", "simulated", "simulated_std", "z"))
+
+    def diagnose(self, replicates: int = 3, candidates: list[str] | None = None, workers: int | None = None,
+                 quiet: bool = True) -> Result:
+        """The candidate effects ranked by real refits; result["verdict"] says what is missing."""
+        from .diagnosis.diagnose import diagnose
+        return Result("diagnosis", diagnose(self.definition(), replicates, workers, quiet, candidates=candidates),
+                      "candidates", ("effect", "error_after", "chi2_after", "aic", "fraction_explained",
+                                     "beyond_noise", "matches_trends", "fixes"))
+
+    def add_effect(self, effect: str, ranges: list[str] | None = None) -> Result:
+        """Switch `effect` on as a new model version (the previous one is archived)."""
+        from .versions import add_effect
+        return Result("new version", add_effect(self.folder, effect, ranges or []), "parameters")
+
+    def ladder(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+        """Every model version with its errors, AIC/BIC and solver runs."""
+        from .versions import ladder
+        return Result("ladder", ladder(self.folder, replicates, workers, quiet), "versions",
+                      ("version", "effects", "weighted_error", "max_abs_z", "aic", "bic", "calibrated"))
+
+    def uncertainty(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+        """Standard deviations and correlations of the calibrated parameters."""
+        from .calibrate.uncertainty import parameter_uncertainty
+        return Result("uncertainty", parameter_uncertainty(self.definition(), replicates, workers, quiet),
+                      "parameters")
+
+    def report(self, runs: bool = True, workers: int | None = None, quiet: bool = True) -> Result:
+        """The self-contained HTML report; result["report"] is its path."""
+        from .report import write_report
+        return Result("report", write_report(self.definition(), runs=runs, workers=workers, quiet=quiet))
+
+
+def load(path: str | Path) -> Study:
+    """A study folder (or its study.toml), validated; raises DemcalError with every problem of the file."""
+    if not isinstance(path, (str, Path)):
+        raise DemcalError(f"load: expected a study folder or a study.toml path, got {type(path).__name__}")
+    return Study(path)
