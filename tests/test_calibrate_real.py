@@ -91,3 +91,27 @@ def test_calibrate_recovers_hidden_point_and_reruns_from_cache(tmp_path):
     else:  # the retried run joins its design: the answer may move, within the measurement's resolution
         print("failed in the first calibration:", failed_runs(folder))
         assert again["calibrated"]["restitution_pw"] == pytest.approx(HIDDEN_RESTITUTION_PW, abs=0.01)
+
+
+def test_a_study_from_init_with_its_measurement_filled_in_calibrates_and_compares(tmp_path):
+    """The new user's path: init, one measurement written in (made here by the same model at a hidden
+    restitution), calibrate, compare, report; no other edit."""
+    folder = tmp_path / "glass-bead"
+    demcal("init", str(folder), "--geometry", "drop_test", "--solver", "liggghts", check=True)
+    made = json.loads(demcal("run", str(folder), "--test", "drop-test", "--set", "restitution_pw=0.62", "--json",
+                             check=True).stdout)
+    measured = made["responses"]["restitution_velocity"]
+    text = (folder / "study.toml").read_text()
+    placeholder = 'restitution_velocity = {value = "placeholder", std = "placeholder", n = 1}'
+    assert placeholder in text
+    (folder / "study.toml").write_text(text.replace(
+        placeholder, f"restitution_velocity = {{value = {measured:.6f}, std = 0.01, n = 10}}"))
+    checked = demcal("validate", str(folder), check=True)
+    assert "placeholder" not in checked.stderr and "reads it" not in checked.stderr, checked.stderr
+    summary = json.loads(demcal("calibrate", str(folder), "--json", "--quiet", check=True).stdout)
+    assert summary["calibrated"]["restitution_pw"] == pytest.approx(0.62, abs=0.03), summary["stopped"]
+    compared = json.loads(demcal("compare", str(folder), "--replicates", "2", "--json", "--quiet",
+                                 check=True).stdout)
+    assert compared["totals"]["max_abs_z"] <= 2.0, compared["totals"]
+    report = json.loads(demcal("report", str(folder), "--json", "--quiet", check=True).stdout)
+    assert "zscores" in report["figures"], report["figures"]

@@ -193,13 +193,59 @@ def test_cli_set_unknown_parameter(repose_study):
     assert result.returncode == 2 and "did you mean 'friction_pp'" in result.stderr
 
 
-def test_init_writes_valid_study(tmp_path):
-    for geometry, solver in [("angle_of_repose", "liggghts"), ("three_point_bending", "yade")]:
-        folder = tmp_path / geometry
-        demcal("init", str(folder), "--geometry", geometry, "--solver", solver, check=True)
-        assert demcal("validate", str(folder)).returncode == 0
+def test_init_writes_a_study_for_every_geometry_that_validates_and_flags_its_placeholders(tmp_path):
+    from demcal.geometries import GEOMETRIES
+    from demcal.scaffold import set_in_file, unread_parameters
+    from demcal.solvers import solvers_running
+    from demcal.study import load
+    for geometry in GEOMETRIES:
+        for solver in solvers_running("geometries", geometry):
+            folder = tmp_path / f"{geometry}-{solver}"
+            demcal("init", str(folder), "--geometry", geometry, "--solver", solver, check=True)
+            checked = demcal("validate", str(folder))
+            assert checked.returncode == 0, checked.stderr
+            assert "placeholder: replace with your measurement" in checked.stderr
+            assert "no test of this study reads it" not in checked.stderr, checked.stderr
+            study = load(folder)
+            assert study.placeholders() and study.calibration.targets, geometry
+            assert unread_parameters(study, set_in_file(study)) == [], (geometry, solver)
+            calibrated = [n for n, p in study.parameters.items() if p.calibrated]
+            assert calibrated and set(calibrated) <= set(study.model.parameter_defs)
     bad = demcal("init", str(tmp_path / "x"), "--geometry", "three_point_bending", "--solver", "liggghts")
     assert bad.returncode == 2 and "not available" in bad.stderr
+
+
+def test_init_infers_the_only_solver_and_asks_when_there_are_two(tmp_path):
+    one = demcal("init", str(tmp_path / "bend"), "--geometry", "three_point_bending", check=True)
+    assert 'solver = "yade"' in (tmp_path / "bend" / "study.toml").read_text(), one.stdout
+    # the YADE bonded tests run CohFrictMat: a Hertz law's restitution would be read by no deck
+    assert 'contact_law = "cohesive_frictional"' in (tmp_path / "bend" / "study.toml").read_text()
+    assert "restitution" not in (tmp_path / "bend" / "study.toml").read_text()
+    two = demcal("init", str(tmp_path / "drop"), "--geometry", "drop_test")
+    assert two.returncode == 2 and "--solver" in two.stderr and "liggghts, yade" in two.stderr
+    assert not (tmp_path / "drop").exists()
+    listing = demcal("init", "--list", check=True).stdout
+    assert "three_point_bending" in listing and "[liggghts, yade]" in listing
+
+
+def test_a_placeholder_measurement_is_refused_before_calibrating_and_nothing_runs(tmp_path):
+    folder = tmp_path / "drop"
+    demcal("init", str(folder), "--geometry", "drop_test", "--solver", "liggghts", check=True)
+    for command in ("calibrate", "compare"):
+        refused = demcal(command, str(folder))
+        assert refused.returncode == 2, refused.stderr
+        assert "restitution_velocity: placeholder: replace it with your measurement" in refused.stderr
+    assert not (folder / "runs").exists() or not any((folder / "runs").iterdir())
+
+
+def test_validate_warns_about_a_parameter_no_test_reads(tmp_path):
+    # YADE's bonded beam under the Hertz law's name still runs CohFrictMat: restitution is read by no deck
+    text = BENDING_STUDY.replace('contact_law = "cohesive_frictional"', 'contact_law = "hertz_mindlin"')
+    (tmp_path / "study.toml").write_text(text.replace("[parameters]", "[parameters]\nrestitution_pp = 0.4"))
+    checked = demcal("validate", str(tmp_path))
+    assert checked.returncode == 0, checked.stderr
+    assert "parameters.restitution_pp: no test of this study reads it" in checked.stderr, checked.stderr
+    assert "parameters.friction_pp" not in checked.stderr and "bond_normal_strength" not in checked.stderr
 
 
 def test_effect_a_geometry_cannot_represent(tmp_path):

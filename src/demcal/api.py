@@ -98,6 +98,12 @@ class Study:
         from .study import load as load_study
         return load_study(self.path)
 
+    def _measured(self):
+        """The study, refused while a measurement is still a placeholder of `demcal init`."""
+        study = self.definition()
+        study.require_measurements()
+        return study
+
     @property
     def name(self) -> str:
         return self.definition().name
@@ -125,7 +131,7 @@ class Study:
     def calibrate(self, stage: str = "verify", workers: int | None = None, quiet: bool = True) -> Result:
         """The study's [calibration] method to `stage` (the DoE chain's screen, ascent, rsm or verify)."""
         from .calibrate.registry import ENGINES
-        study = self.definition()
+        study = self._measured()
         if study.calibration is None:
             raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                         "targets = [\"test.observable\"], see README")])
@@ -135,14 +141,14 @@ class Study:
     def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
         """Every test at the calibrated parameters: measured against simulated, z, trends."""
         from .diagnosis.compare import compare
-        return Result("comparison", compare(self.definition(), replicates, workers, quiet), "elements",
+        return Result("comparison", compare(self._measured(), replicates, workers, quiet), "elements",
                       ("element", "unit", "measured", "measured_std", "simulated", "simulated_std", "z"))
 
     def diagnose(self, replicates: int = 3, candidates: list[str] | None = None, workers: int | None = None,
                  quiet: bool = True) -> Result:
         """The candidate effects ranked by real refits; result["verdict"] says what is missing."""
         from .diagnosis.diagnose import diagnose
-        return Result("diagnosis", diagnose(self.definition(), replicates, workers, quiet, candidates=candidates),
+        return Result("diagnosis", diagnose(self._measured(), replicates, workers, quiet, candidates=candidates),
                       "candidates", ("effect", "error_after", "chi2_after", "aic", "fraction_explained",
                                      "beyond_noise", "matches_trends", "fixes"))
 
@@ -154,19 +160,21 @@ class Study:
     def ladder(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
         """Every model version with its errors, AIC/BIC and solver runs."""
         from .versions import ladder
+        self._measured()
         return Result("ladder", ladder(self.folder, replicates, workers, quiet), "versions",
                       ("version", "effects", "weighted_error", "max_abs_z", "aic", "bic", "calibrated"))
 
     def uncertainty(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
         """Standard deviations and correlations of the calibrated parameters."""
         from .calibrate.uncertainty import parameter_uncertainty
-        return Result("uncertainty", parameter_uncertainty(self.definition(), replicates, workers, quiet),
+        return Result("uncertainty", parameter_uncertainty(self._measured(), replicates, workers, quiet),
                       "parameters")
 
     def report(self, runs: bool = True, workers: int | None = None, quiet: bool = True) -> Result:
         """The self-contained HTML report; result["report"] is its path."""
         from .report import write_report
-        return Result("report", write_report(self.definition(), runs=runs, workers=workers, quiet=quiet))
+        study = self._measured() if runs else self.definition()  # without runs it only reads what is on disk
+        return Result("report", write_report(study, runs=runs, workers=workers, quiet=quiet))
 
 
 def load(path: str | Path) -> Study:

@@ -51,9 +51,10 @@ def study_command(sub, name: str, help_: str, func) -> argparse.ArgumentParser:
 def _study_commands(sub) -> None:
     p = sub.add_parser("init", help="write a commented, valid study to fill in",
                        description="Write a commented, valid study.toml into DIR for one geometry and solver.")
-    p.add_argument("dir", metavar="DIR")
-    p.add_argument("--geometry", required=True, help="see `demcal geometries`")
-    p.add_argument("--solver", required=True, help="liggghts or yade")
+    p.add_argument("dir", metavar="DIR", nargs="?")
+    p.add_argument("--geometry", help="see --list")
+    p.add_argument("--solver", help="liggghts or yade (default: the only one that runs the geometry)")
+    p.add_argument("--list", action="store_true", help="list the geometries and the solvers that run them")
     p.set_defaults(func=cmd_init)
 
     study_command(sub, "validate", "check a study file; report every problem with its field", cmd_validate)

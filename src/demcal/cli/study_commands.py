@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..core.fileio import atomic_write, output_folder
+from ..errors import Problem, StudyInvalid
 from .common import EXIT_OK, EXIT_RUN_FAILED, overrides, positive_seconds, say_overrides, units_of
 
 
@@ -21,6 +22,13 @@ def cmd_validate(args) -> int:
     for test in study.tests.values():
         print(f"  test {test.name}: {test.geometry} on {test.solver}, "
               f"{len(test.measurements)} measurement(s), {test.replicates} replicate(s)")
+    for name in study.placeholders():
+        print(f"warning: {study.file}: {name}: placeholder: replace with your measurement (value, std, n)",
+              file=sys.stderr)
+    from ..scaffold import set_in_file, unread_parameters
+    for name in unread_parameters(study, set_in_file(study)):
+        print(f"warning: {study.file}: parameters.{name}: no test of this study reads it (rendering each test "
+              "with it changed leaves every file as it was)", file=sys.stderr)
     return EXIT_OK
 
 
@@ -79,16 +87,24 @@ def cmd_run(args) -> int:
         if isinstance(value, Curve):
             print(f"  {name:28s} curve of {len(value.x)} points ({value.x_name} -> {value.y_name})")
         else:
-            measured = test.measurements.get(name)
-            extra = f"   measured {measured.value:g} ± {measured.std:g}" if measured and hasattr(measured, "value") else ""
+            m = test.measurements.get(name)
+            known = m is not None and hasattr(m, "value") and not m.placeholder
+            extra = f"   measured {m.value:g} ± {m.std:g}" if known else ""
             print(f"  {name:28s} {value:12.6g} {units.get(name, '')}{extra}")
     return EXIT_OK
 
 
 def cmd_init(args) -> int:
-    from ..scaffold import write_study
+    from ..scaffold import geometry_list, write_study
+    if args.list:
+        print("\n".join(geometry_list()))
+        return EXIT_OK
+    if not args.dir or not args.geometry:
+        raise StudyInvalid([Problem("init", "DIR --geometry", "a folder and a geometry are needed (or --list)",
+                                    "demcal init DIR --geometry G [--solver S]")])
     path = write_study(Path(args.dir), args.geometry, args.solver)
-    print(f"wrote {path}; edit it, then: demcal validate {args.dir}")
+    print(f"wrote {path}; replace its placeholder measurements, then: demcal validate {args.dir}; "
+          f"demcal calibrate {args.dir}")
     return EXIT_OK
 
 

@@ -82,6 +82,8 @@ class AngleOfRepose(Geometry):
         Observable("solver_steps", "1", "time steps the whole test took"),
         Observable("surface_profile", "mm", "heap top height against distance from the axis", curve=True),
     )
+    first_measurements = ("angle_of_repose_deg", "heap_height_mm")
+    first_calibrated = ("friction_pp", "friction_pw")
     tiny_conditions = {"particle_count": 400, "cylinder_radius_mm": 15.0, "lift_speed_m_s": 0.05}
 
     def context(self, spec) -> dict:

@@ -84,6 +84,11 @@ class Geometry(ABC):
     conditions: tuple[Condition, ...] = ()
     observables: tuple[Observable, ...] = ()
     tiny_conditions: Mapping[str, Any] = {}  # the documented test-suite size
+    # what `demcal init` puts in a new study: the measurements a laboratory reports first from this test
+    # (default: its first scalar observable) and the parameters they calibrate (default: the contact
+    # law's first)
+    first_measurements: tuple[str, ...] = ()
+    first_calibrated: tuple[str, ...] = ()
     final_state: FinalState | None = None  # what the report renders in 3-D (None: nothing worth a picture)
 
     def is_moot(self, effect: str) -> bool:

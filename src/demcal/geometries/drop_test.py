@@ -50,6 +50,8 @@ class DropTest(Geometry):
         Observable("impact_velocity_m_s", "m/s", "speed just before the impact"),
         Observable("contact_duration_s", "s", "time the sphere touched the plate"),
     )
+    first_measurements = ("restitution_velocity",)
+    first_calibrated = ("restitution_pw",)
     tiny_conditions = {"drop_height_mm": 20.0}
 
     def context(self, spec) -> dict:

@@ -39,6 +39,8 @@ class InclinedPlane(Geometry):
         Observable("sliding_onset_angle_deg", "deg", "tilt at which the clump starts to slide (atan mu_pw)"),
         Observable("rolling_onset_angle_deg", "deg", "tilt at which the sphere starts to roll (atan mu_r)"),
     )
+    first_measurements = ("sliding_onset_angle_deg",)
+    first_calibrated = ("friction_pw",)
     tiny_conditions = {"angle_step_deg": 0.5, "max_angle_deg": 40.0}
 
     def context(self, spec) -> dict:

@@ -27,6 +27,8 @@ class Shear(ThreePointBending):
     observables = ThreePointBending.observables + (
         Observable("peak_shear_stress_MPa", "MPa", "peak force / (2 x cross-section): two shear planes"),
     )
+    first_measurements = ("peak_shear_stress_MPa",)
+    first_calibrated = ("bond_shear_strength_Pa",)
     tiny_conditions = {"beam_length_mm": 12.0, "beam_width_mm": 3.0, "beam_height_mm": 3.0, "punch_speed_m_s": 0.02,
                        "density_scaling": 10.0, "max_deflection_mm": 1.0, "blade_thickness_mm": 1.5}
 

@@ -61,6 +61,8 @@ class ThreePointBending(Geometry):
         Observable("bonds_broken_fraction", "1", "fraction of the initial bonds broken at the end"),
         Observable("force_displacement", "N", "punch force against punch displacement", curve=True),
     )
+    first_measurements = ("peak_force_N", "elastic_slope_N_mm")
+    first_calibrated = ("bond_normal_strength_Pa", "bond_normal_stiffness_N_m3")
     tiny_conditions = {"beam_length_mm": 20.0, "beam_width_mm": 3.0, "beam_height_mm": 3.0, "span_mm": 16.0,
                        "punch_speed_m_s": 0.02, "density_scaling": 10.0, "max_deflection_mm": 1.0}
 

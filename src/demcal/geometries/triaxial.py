@@ -61,6 +61,8 @@ class Triaxial(Geometry):
         Observable("deviator_curve", "kPa", "deviator stress against axial strain", curve=True),
         Observable("volumetric_curve", "1", "volumetric strain against axial strain", curve=True),
     )
+    first_measurements = ("peak_deviator_kPa", "initial_modulus_MPa")
+    first_calibrated = ("friction_pp",)
     tiny_conditions = {"width_mm": 8.0, "height_mm": 16.0, "confining_pressure_kPa": 100.0,
                        "max_axial_strain": 0.05, "axial_strain_rate_s": 0.2}
 

@@ -70,6 +70,8 @@ class UniaxialCompression(Geometry):
     def template_name(self, solver: str) -> str:
         return "uniaxial_compression.j2"
 
+    first_measurements = ("peak_force_N", "elastic_slope_N_mm")
+    first_calibrated = ("bond_normal_strength_Pa", "bond_normal_stiffness_N_m3")
     tiny_conditions = {"diameter_mm": 5.0, "length_mm": 10.0, "density_scaling": 10.0, "spheres_in_cell": 200}
 
     def _along_load(self, c) -> float:

@@ -6,11 +6,11 @@ memory, so a geometry that cannot be built from its conditions is an error befor
 
 A package: definitions (the typed study), checker, sections, calibration, guards, loader.
 """
-from .definitions import (STUDY_FILE, CalibrationConfig, CurveMeasurement, ParameterSetting, ScalarMeasurement, Study,
+from .definitions import (PLACEHOLDER, STUDY_FILE, CalibrationConfig, CurveMeasurement, ParameterSetting, ScalarMeasurement, Study,
                           TestDef)
 from .guards import ALLOW_LARGE
 from .loader import load
 from .sections import model_problems
 
-__all__ = ["ALLOW_LARGE", "STUDY_FILE", "CalibrationConfig", "CurveMeasurement", "ParameterSetting",
+__all__ = ["ALLOW_LARGE", "PLACEHOLDER", "STUDY_FILE", "CalibrationConfig", "CurveMeasurement", "ParameterSetting",
            "ScalarMeasurement", "Study", "TestDef", "load", "model_problems"]

@@ -82,6 +82,7 @@ class ScalarMeasurement:
     value: float
     std: float
     n: int
+    placeholder: bool = False  # written by `demcal init`: no measurement yet (value and std are nan)
 
 
 
@@ -130,6 +131,10 @@ class CalibrationConfig:
         return self.tables[key]
 
 
+# the value `demcal init` writes where a measurement belongs: validate warns, calibrate and compare refuse
+PLACEHOLDER = "placeholder"
+
+
 @dataclass
 class Study:
     folder: Path
@@ -159,6 +164,19 @@ class Study:
         model = Model(self.model.contact_law, self.model.effects + (effect,))
         extra = {n: ParameterSetting(n, fixed=v) for n, v in EFFECTS[effect].off_values.items()}
         return replace(self, model=model, parameters={**self.parameters, **extra})
+
+    def placeholders(self) -> list[str]:
+        """The measurements still to be made ("test.observable"), as `demcal init` left them."""
+        return [f"{t.name}.{name}" for t in self.tests.values() for name, m in t.measurements.items()
+                if getattr(m, "placeholder", False)]
+
+    def require_measurements(self) -> None:
+        """Refuse to compare a model with measurements that are placeholders still."""
+        if self.placeholders():
+            raise StudyInvalid([Problem(str(self.file), f"tests.{p.replace('.', '.measurements.', 1)}",
+                                        "placeholder: replace it with your measurement before calibrating or "
+                                        "comparing", "{ value = <your mean>, std = <its standard deviation>, "
+                                        "n = <specimens> }") for p in self.placeholders()])
 
     def start_values(self) -> dict[str, float]:
         """Fixed values, and for calibrated parameters their start (or range centre)."""

@@ -14,7 +14,15 @@ from ..model import CONTACT_LAWS, EFFECTS, Model
 from ..params import ParameterDef
 from ..solvers import SOLVERS, solvers_running
 from .checker import Checker
-from .definitions import MATERIAL_FIELDS, Bound, CurveMeasurement, ParameterSetting, ScalarMeasurement, TestDef
+from .definitions import (
+    MATERIAL_FIELDS,
+    PLACEHOLDER,
+    Bound,
+    CurveMeasurement,
+    ParameterSetting,
+    ScalarMeasurement,
+    TestDef,
+)
 
 
 def parameter_bound(p: ParameterDef) -> Bound:
@@ -154,6 +162,10 @@ def parse_measurements(ck: Checker, data: Any, where: str, geometry) -> dict:
                 out[name] = CurveMeasurement(name, path, x, y, *curve, std=curve_std)
         else:
             ck.keys(entry, at, ("value", "std", "n"), required=("value", "std", "n"))
+            if PLACEHOLDER in (entry.get("value"), entry.get("std")):  # `demcal init`'s: no measurement yet
+                n = ck.number(entry.get("n", 1), f"{at}.n", Bound(1.0), integer=True)
+                out[name] = ScalarMeasurement(name, math.nan, math.nan, n or 1, placeholder=True)
+                continue
             value = ck.number(entry.get("value", 0.0), f"{at}.value")
             std = ck.number(entry.get("std", 0.0), f"{at}.std", Bound(0.0))
             n = ck.number(entry.get("n", 1), f"{at}.n", Bound(1.0), integer=True)
