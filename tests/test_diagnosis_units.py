@@ -189,6 +189,50 @@ def test_a_candidate_whose_gain_the_calibrated_parameters_reach_alone_is_not_mis
     assert not d["baseline"]["converged"] and d["baseline"]["rounds"][-1]["at_refit_of"] == "cohesion"
 
 
+class _RunsBy(_Runs):
+    """Stands in for the evaluator in one logic test: the heap angles a point gives depend on whether the
+    point has the candidate effect on."""
+
+    def __init__(self, with_effect, without):
+        super().__init__(None)
+        self.by = (without, with_effect)
+
+    def run(self, points, seeds, label=""):
+        from types import SimpleNamespace
+        self.points += points
+        self.seeds = seeds
+        return [{t: [SimpleNamespace(ok=True, key=f"{t}{s}{len(self.points)}{k}",
+                                     responses={"angle_of_repose_deg": self.by[bool(v.model.effects)][t]})
+                     for s in seeds] for t in tests} for k, (v, _, tests) in enumerate(points)]
+
+
+def test_a_candidate_is_judged_by_its_best_point_run_again_not_by_its_luckiest_refit(tmp_path):
+    # cohesion's refit met both heaps on its seeds; run again on seeds of its own it is as far off as the
+    # baseline: the luck was the seeds'. Without the confirmation it would be "missing"
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, _confirm
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    lucky = analyse(*_hypotheses(tmp_path / "a", *args))
+    assert lucky["verdict_kind"] == "missing", lucky["verdict"]
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args)
+    measured = {e.test: e.measured for e in items}
+    off = {"heap": measured["heap"] - 6.0, "heap_big": measured["heap_big"] - 6.0}
+    runs = _RunsBy(with_effect={"heap": measured["heap"] - 5.8, "heap_big": measured["heap_big"] - 6.1}, without=off)
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, [CONFIRM_SEED_BASE + i for i in range(1, 5)], items)
+    assert len(runs.points) == 2 and runs.seeds == [3001, 3002, 3003, 3004]
+    (base_point, cohesion_point) = runs.points
+    assert base_point[0] is study and cohesion_point[0].model.effects == ("cohesion",)
+    assert cohesion_point[1]["cohesion_energy_density_J_m3"] > 0  # at the magnitude its refit found
+    assert hyps[1].best.confirmed and hyps[1].best.seeds == 4 and hyps[0].best.confirmed
+    d = analyse(study, sens, cal, hyps, items)
+    assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] != "missing", d["verdict"]
+    assert d["candidates"][0]["rounds"][-1]["confirmation"] is True
+    # the confirmation's seed noise is that of a mean over its 4 seeds, not over the refit's 2
+    from demcal.diagnosis.refit import chi2_noise_sd, seed_noise
+    z = hyps[1].best.z
+    assert d["candidates"][0]["chi2_own_noise_sd"] == pytest.approx(chi2_noise_sd(z, seed_noise(sens, 4)))
+    assert chi2_noise_sd(z, seed_noise(sens, 4)) < chi2_noise_sd(z, seed_noise(sens))
+
+
 def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():
     # nothing until half the range, then the whole correction: a step of a quarter of the range sees nothing
     probe = Probe("cohesion", ["k"], np.array([0.0, *MAGNITUDES]), np.array([[[0.0], [0.0], [0.5], [8.0]]]),

@@ -6,9 +6,11 @@ Every number a verdict rests on is measured with real solver runs:
    parameters (finite differences, common random numbers; evaluation/sensitivity.py), and for each candidate
    effect probes at several magnitudes across its plausible range (probes.py).
 2. Refits (refit.py): the baseline (the calibrated parameters alone) and each candidate (those plus the
-   effect's magnitude) get the same budget of real evaluations on fresh seeds; each hypothesis's chi2 is
-   the lowest it measured. The baseline's refit also says whether the calibration it starts from was at
-   a local optimum.
+   effect's magnitude) get the same budget of real evaluations on fresh seeds. The best point of the
+   baseline and of each candidate that beat it is then run again on seeds of its own, twice as many
+   (`_confirm`): the chi2 judged is that point's, not the luckiest of several noisy values, and carries
+   less seed noise. The baseline's refit also says whether the calibration it starts from was at a local
+   optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit, and the trend each candidate produces in its probes. A
    candidate that would change the level but pushes the trend the wrong way is not the answer.
@@ -46,12 +48,14 @@ from ..solvers import solvers_running
 from ..study import Study, TestDef, model_problems
 from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
-from .refit import (EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose, score,
-                    seed_noise, unfinished)
+from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose,
+                    score, seed_noise, unfinished)
 from .verdict import analyse, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
+CONFIRM_SEED_BASE = 3000  # confirmations of the best points: seeds 3001, 3002, ...
+MAX_CONFIRMED = 3  # candidates confirmed besides the baseline (those of the lowest refit chi2)
 
 
 def candidate_effects(study: Study, asked: list[str] | None = None) -> tuple[list[str], dict[str, str]]:
@@ -159,6 +163,8 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     refit_seeds = [REFIT_SEED_BASE + i for i in range(1, len(seeds) + 1)]
     _refit(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     _controls(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
+    confirm_seeds = [CONFIRM_SEED_BASE + i for i in range(1, CONFIRM_FACTOR * len(refit_seeds) + 1)]
+    _confirm(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items)
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
@@ -170,6 +176,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                                                                       if h.name == c["effect"])}
     result["baseline"]["runs"] = {"sensitivities": base_runs, "refit": hypotheses[0].runs}
     result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refit_seeds": refit_seeds,
+                   "confirm_seeds": confirm_seeds,
                    "refused": refused, "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
         write_result(study, "diagnosis", result, diagnosis_markdown(result))
@@ -220,12 +227,7 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
             active.append(h)
             proposals.append(ev)
             centres.append(centre)
-            values = _at(point, calibrated, ev.coded)
-            variant = study
-            if h.probe is not None:
-                values.update(setting(h.name, ev.magnitude))
-                variant = study.with_effect(h.name)
-            points.append((variant, values, list(study.tests)))
+            points.append(_point_of(study, point, calibrated, h, ev))
         if not active:
             break
         label = f"diagnose: refit round {k + 1} of {ROUNDS}" if k < ROUNDS else \
@@ -240,6 +242,15 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
 def _at(point: dict[str, float], calibrated, coded: np.ndarray) -> dict[str, float]:
     """The calibrated point with the calibrated parameters at coded coordinates `coded`."""
     return {**point, **{u.name: u.actual(x) for u, x in zip(calibrated, coded)}}
+
+
+def _point_of(study: Study, point: dict[str, float], calibrated, h: Hypothesis, ev: Evaluation):
+    """What the evaluator runs for evaluation `ev` of hypothesis h: (study variant, values, tests). A
+    baseline control runs the baseline (the effect off)."""
+    values = _at(point, calibrated, ev.coded)
+    if h.probe is None or ev.origin:
+        return study, values, list(study.tests)
+    return study.with_effect(h.name), {**values, **setting(h.name, ev.magnitude)}, list(study.tests)
 
 
 def _record(h: Hypothesis, ev: Evaluation, runs, items, measured: np.ndarray, sigma: np.ndarray,
@@ -271,3 +282,25 @@ def _controls(evaluator: Evaluator, study: Study, point: dict[str, float], calib
     for h, runs in zip(chosen, results):
         ev = Evaluation(h.best.coded.copy(), np.zeros(0), np.full(len(items), math.nan), origin=h.name)
         _record(base, ev, runs, items, measured, sens.sigma, required)
+
+
+def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds,
+             items) -> None:
+    """The best point of the baseline and of each contender (a candidate whose refit beat the baseline's;
+    the MAX_CONFIRMED lowest) run again on `seeds`, all in one batch: the chi2 each is judged by is then
+    the chi2 of its point, not the luckiest of several noisy ones, with the seed noise of more seeds."""
+    base = hypotheses[0]
+    if base.best is None:
+        return
+    contenders = sorted((h for h in hypotheses[1:] if h.best is not None and h.best.chi2 < base.best.chi2),
+                        key=lambda h: h.best.chi2)[:MAX_CONFIRMED]
+    chosen = [base] + contenders
+    bests = [h.best for h in chosen]
+    points = [_point_of(study, point, calibrated, h, ev) for h, ev in zip(chosen, bests)]
+    results = evaluator.run(points, seeds, label="diagnose: the best points on seeds of their own")
+    measured = np.array([e.measured for e in items])
+    required = np.isfinite(sens.residual)
+    for h, best, runs in zip(chosen, bests, results):
+        ev = Evaluation(best.coded.copy(), best.magnitude.copy(), np.full(len(items), math.nan), origin=best.origin,
+                        confirmed=True, seeds=len(seeds))
+        _record(h, ev, runs, items, measured, sens.sigma, required)

@@ -21,6 +21,11 @@ reported chi2 of a hypothesis is the lowest *measured* one of its rounds.
 
 A hypothesis whose next proposal still predicts a chi2 lower than its best measured one by more than
 noise gets up to EXTRA_ROUNDS more (`unfinished`): the same rule for the baseline and every candidate.
+
+The lowest of several noisy chi2 values is lower than the chi2 of its point (the luck of the seeds is
+selected with it): the baseline's best point and each contender's are run again on seeds of their own,
+CONFIRM_FACTOR times as many as the refit's, and those chi2 values, with their smaller seed noise, are
+the ones judged (`best` returns the confirmation).
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from scipy.stats import chi2 as chi2_dist
 from .probes import Probe
 
 ROUNDS = 2
+CONFIRM_FACTOR = 2  # a confirmation runs this many times the refit's seeds
 EXTRA_ROUNDS = 4  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
 TRUST_START, TRUST_MAX, TRUST_MIN = 0.3, 0.6, 0.02  # coded units of the calibration ranges
 GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
@@ -52,6 +58,8 @@ class Evaluation:
     chi2: float = math.inf
     failures: list[str] = field(default_factory=list)
     origin: str = ""  # a baseline control: the candidate whose refitted calibrated coordinates it ran at
+    confirmed: bool = False  # the best point run again on seeds of its own (`confirm` in diagnose.py)
+    seeds: int = 0  # how many seeds its means are over (0: the diagnosis's replicates)
 
     @property
     def predicted_chi2(self) -> float:
@@ -68,7 +76,12 @@ class Hypothesis:
 
     @property
     def best(self) -> Evaluation | None:
+        """The confirmation of the best point when it was run (its chi2 is not the lowest of several noisy
+        ones), else the point of the lowest measured chi2."""
         done = [e for e in self.evaluations if e.z.size]
+        confirmed = [e for e in done if e.confirmed]
+        if confirmed:
+            return confirmed[-1]
         return min(done, key=lambda e: e.chi2) if done else None
 
 
@@ -193,6 +206,7 @@ def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -
     return best.chi2 - proposal.predicted_chi2 > margin
 
 
-def seed_noise(sens) -> np.ndarray:
-    """Seed noise of a simulated mean over the replicates, in units of each element's sigma."""
-    return sens.sim_std / math.sqrt(sens.replicates) / sens.sigma
+def seed_noise(sens, seeds: int = 0) -> np.ndarray:
+    """Seed noise of a simulated mean over the replicates (or over `seeds` seeds), in units of each
+    element's sigma."""
+    return sens.sim_std / math.sqrt(seeds or sens.replicates) / sens.sigma

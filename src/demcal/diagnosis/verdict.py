@@ -76,8 +76,9 @@ def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
             "z_after": {e.name: float(z) for e, z in zip(items, best.z)} if best is not None else {},
             "recalibrated": {u.name: u.actual(x) for u, x in zip(calibrated, best.coded)} if best is not None else {},
             "rounds": [{"magnitude": ev.magnitude.tolist(),
-                        "predicted_chi2": None if ev.origin else ev.predicted_chi2, "chi2": ev.chi2,
-                        "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {})}
+                        "predicted_chi2": None if ev.origin or ev.confirmed else ev.predicted_chi2, "chi2": ev.chi2,
+                        "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {}),
+                        **({"confirmation": True, "seeds": ev.seeds} if ev.confirmed else {})}
                        for ev in h.evaluations],
             "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
 
@@ -105,7 +106,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
     zc = best.z if best is not None else np.full(len(names), math.nan)
     k = row["parameters_added"]
     reduction = ref.chi2_0 - row["chi2_after"]
-    own_sd = chi2_noise_sd(zc, ref.tau)
+    own_sd = chi2_noise_sd(zc, seed_noise(sens, best.seeds) if best is not None else ref.tau)
     noise_sd = math.hypot(ref.sd_0, own_sd)
     threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
     seen = h.probe.seen(items)
@@ -148,7 +149,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
     base = hypotheses[0]
     base_row = _hypothesis_row(base, items, calibrated, n, p)
     z0, chi2_0 = (base.best.z, base.best.chi2) if base_row["chi2_after"] < chi2_now else (r, chi2_now)
-    sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau)
+    tau_0 = seed_noise(sens, base.best.seeds) if base_row["chi2_after"] < chi2_now else tau
+    sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau_0)
     converge_threshold = max(float(chi2_dist.ppf(0.99, max(p, 1))), 3.0 * math.hypot(sd_now, sd_0))
     base_row.update({"chi2_now": chi2_now, "chi2_best": chi2_0, "improvement": chi2_now - chi2_0,
                      "noise_threshold": converge_threshold,
