@@ -7,7 +7,10 @@ machinery). Each iteration solves the linearised bounded least-squares problem i
 the trust region grows and the sensitivities are *updated* from the step just taken (Broyden's rank-one
 update: the model is made exact along the step) instead of measured again, so an iteration costs one
 point, not one per parameter. A worse point is rejected, the region halves, and the sensitivities are
-measured afresh at the best point (an update that misled is not trusted twice). It stops when every
+measured afresh at the best point (an update that misled is not trusted twice). On tests whose runs
+scatter between seeds, the first rejection doubles the seeds from then on and measures the best point
+and its sensitivities again on them: a point accepted on lucky seeds, or a finite difference that the
+seeds' luck turned the wrong way, would otherwise block every step that follows. It stops when every
 target is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)), when
 the run budget is spent, when the trust region has shrunk to nothing (stalled), or after
 max_iterations; the summary says which, and how far from converged it stopped: the chi2 the linear
@@ -29,6 +32,7 @@ from ..core.fileio import output_folder
 from ..core.tables import write_json, write_table
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
+from ..evaluation.scatter import chi2_noise_sd
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from ..study.methods import LEAST_SQUARES
@@ -41,6 +45,7 @@ MIN_TRUST = 0.02
 class LeastSquaresCalibration(CalibrationMethod):
     settings = LEAST_SQUARES
     config_key = "least_squares"
+    widen_on_scatter = True  # double the seeds at the first rejection when the runs scatter (module text)
 
     def __post_init__(self):
         super().__post_init__()
@@ -70,7 +75,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         sens = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
         best = (values, sens.residual, sens.columns(names), float(np.nansum(sens.residual**2)), sens)
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
-        measurements, updates, updated = 1, 0, False
+        measurements, updates, updated, widened = 1, 0, False, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
             stop = self._stop_reason(best[1], trust)
             if stop:
@@ -105,11 +110,29 @@ class LeastSquaresCalibration(CalibrationMethod):
             else:  # the sensitivities were measured there: only the trust region shrinks
                 trust /= 2.0
                 how = "rejected"
+            if self.widen_on_scatter and not accepted and not widened and self._seed_noisy(best[4], len(seeds)):
+                # the runs scatter: from here on twice the seeds, and the best point and its sensitivities
+                # measured again on them (a lucky best point, or a sensitivity of the wrong sign, would
+                # otherwise block every step)
+                before, seeds, widened = best[3], list(range(1, 2 * len(seeds) + 1)), True
+                fresh = measure_resolved(self.evaluator, self.study, best[0], self._unknowns(best[0]), self.items,
+                                         seeds, "least squares: the best point on more seeds")
+                best = (best[0], fresh.residual, fresh.columns(names), float(np.nansum(fresh.residual**2)), fresh)
+                measurements += 1
+                how += f"; from here on seeds 1-{len(seeds)}, the best point measured again: chi2 {before:.4g} -> " \
+                       f"{best[3]:.4g}"
             updated = accepted
             self._record(history, iteration, proposal, trial, chi2, accepted, trust, how)
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"
         return self._finish(best, history, stop, measurements, updates, seeds, until)
+
+    @staticmethod
+    def _seed_noisy(sens, replicates: int) -> bool:
+        """The best point's chi2 carries more than 1 of seed noise (the scatter of its means over the seeds):
+        enough to make a worse point look better than it."""
+        tau = sens.sim_std / math.sqrt(replicates) / sens.sigma
+        return chi2_noise_sd(sens.residual, tau) > 1.0
 
     def _stop_reason(self, residual: np.ndarray, trust: float) -> str | None:
         if float(np.nanmax(np.abs(residual))) <= self.cfg["tolerance_z"]:

@@ -37,6 +37,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.stats import chi2 as chi2_dist
 
+from ..evaluation.scatter import chi2_noise_sd
 from .probes import Probe
 
 ROUNDS = 2
@@ -187,13 +188,6 @@ def score(evaluation: Evaluation, means: np.ndarray, measured: np.ndarray, sigma
         evaluation.chi2 = math.inf
     else:
         evaluation.chi2 = float(np.nansum(evaluation.z**2))
-
-
-def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
-    """Standard deviation of a measured chi2 = sum z^2 when each z carries noise of sd tau (the seed
-    scatter of a mean over the replicates, in units of sigma): var(z^2) = 4 z^2 tau^2 + 2 tau^4."""
-    ok = np.isfinite(z) & np.isfinite(tau)
-    return float(math.sqrt(np.sum(4 * z[ok] ** 2 * tau[ok] ** 2 + 2 * tau[ok] ** 4)))
 
 
 def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -> bool:

@@ -81,3 +81,10 @@ def pooled(study: Study, items: list[Element], here: dict[str, np.ndarray]) -> S
         if not dof[i]:
             std[i], dof[i], points[i] = pool([mine], math.nan)
     return Scatter(std, dof, points)
+
+
+def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
+    """Standard deviation of a measured chi2 = sum z^2 when each z carries noise of sd tau (the seed
+    scatter of a mean over the replicates, in units of sigma): var(z^2) = 4 z^2 tau^2 + 2 tau^4."""
+    ok = np.isfinite(z) & np.isfinite(tau)
+    return float(math.sqrt(np.sum(4 * z[ok] ** 2 * tau[ok] ** 2 + 2 * tau[ok] ** 4)))

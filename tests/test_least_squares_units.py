@@ -1,0 +1,98 @@
+"""Least squares' logic on a stand-in for the solver (the optimiser's bookkeeping, not a geometry)."""
+from __future__ import annotations
+
+import hashlib
+import statistics
+from types import SimpleNamespace
+
+import numpy as np
+
+from demcal.calibrate.least_squares import LeastSquaresCalibration
+from demcal.study import load
+
+from conftest import write_study
+
+STUDY = """
+[study]
+name = "scattering-heaps"
+[material]
+density_kg_m3 = 2500.0
+poisson_ratio = 0.3
+youngs_modulus_Pa = 5.0e6
+particle_radius_m = 0.0015
+[model]
+contact_law = "hertz_mindlin"
+[parameters]
+friction_pp = { low = 0.2, high = 0.8 }
+friction_pw = 0.5
+restitution_pp = 0.5
+restitution_pw = 0.5
+[[tests]]
+name = "heap_a"
+geometry = "angle_of_repose"
+solver = "liggghts"
+[tests.conditions]
+particle_count = 200
+cylinder_radius_mm = 13.0
+[tests.measurements]
+angle_of_repose_deg = { value = 24.0, std = 0.5, n = 5 }
+[[tests]]
+name = "heap_b"
+geometry = "angle_of_repose"
+solver = "liggghts"
+[tests.conditions]
+particle_count = 200
+cylinder_radius_mm = 14.0
+[tests.measurements]
+angle_of_repose_deg = { value = 32.0, std = 0.5, n = 5 }
+[calibration]
+method = "least_squares"
+targets = ["heap_a.angle_of_repose_deg", "heap_b.angle_of_repose_deg"]
+replicates = 2
+"""
+BEST = 0.8  # coded friction_pp of the least-squares optimum: the two heaps' measurements disagree by 8 deg
+SLOPE, SCATTER = 10.0, 2.0  # deg per coded unit of friction_pp; deg of one run's seed scatter
+
+
+class _Heaps:
+    """Stands in for the evaluator: the heap angle rises SLOPE deg per coded unit of friction_pp from 20 deg
+    at the range centre, and each run scatters by SCATTER deg (a seeded draw per point and seed)."""
+
+    def __init__(self, salt: int):
+        self.salt, self.count, self.points = salt, SimpleNamespace(runs=0), []
+
+    def noise(self, coded: float, seed: int, test: str) -> float:
+        digest = hashlib.sha256(f"{self.salt}:{coded:.9f}:{seed}:{test}".encode()).digest()
+        return SCATTER * float(np.random.default_rng(int.from_bytes(digest[:8], "little")).standard_normal())
+
+    def run(self, points, seeds, label="", point_seeds=None):
+        out = []
+        for _, values, tests in points:
+            coded = (values["friction_pp"] - 0.5) / 0.3
+            self.points.append((coded, tuple(seeds)))
+            self.count.runs += len(seeds) * len(tests)
+            out.append({t: [SimpleNamespace(ok=True, key=f"{t}-{coded}-{s}", failure=None, cached=False,
+                                            responses={"angle_of_repose_deg": 20.0 + SLOPE * coded
+                                                       + self.noise(coded, s, t)}) for s in seeds]
+                        for t in tests})
+        return out
+
+
+def _miss(tmp_path, salt: int, widen: bool) -> tuple[float, bool]:
+    """|coded error| of the calibrated friction_pp on one seeded problem (from the optimum BEST), and whether
+    the seeds were doubled."""
+    study = load(write_study(tmp_path / f"{salt}-{widen}", STUDY))
+    ls = LeastSquaresCalibration(study, quiet=True)
+    ls.evaluator, ls.widen_on_scatter = _Heaps(salt), widen
+    summary = ls.run(until="iterate")
+    doubled = any(len(seeds) == 4 for _, seeds in ls.evaluator.points)
+    return abs((summary["calibrated"]["friction_pp"] - 0.5) / 0.3 - BEST), doubled
+
+
+def test_doubling_the_seeds_when_the_runs_scatter_brings_the_fit_closer_to_the_truth(tmp_path):
+    # on two seeds a lucky point, accepted, blocks every step after it; 24 seeded problems, one rule
+    plain = [_miss(tmp_path, salt, False) for salt in range(24)]
+    widened = [_miss(tmp_path, salt, True) for salt in range(24)]
+    assert not any(d for _, d in plain) and sum(d for _, d in widened) >= 6, widened
+    a, b = statistics.median(m for m, _ in widened), statistics.median(m for m, _ in plain)
+    assert a < 0.8 * b, (a, b)
