@@ -10,7 +10,6 @@ as the wine-lees paper does from photographs (camera along y: left/right; along 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -104,7 +103,7 @@ class AngleOfRepose(Geometry):
         if funnel:
             fill = self._funnel(c, n * particle_volume, r_max)
             extra.update(fill)
-            fill_radius, fill_height = fill["fill_radius_m"], 0.0
+            fill_radius = fill["fill_radius_m"]
             lift_distance, lift_speed = fill["pull_distance_m"], c["baffle_speed_m_s"]
             half_width = max(1.3 * heap_radius, fill["funnel_top_radius_m"], fill["baffle_reach_m"]) + 4 * r_max
             top = fill["funnel_top_m"] + 4 * r_max
@@ -207,7 +206,7 @@ class AngleOfRepose(Geometry):
         return {"cylinder.stl": cylinder_stl(spec.conds["cylinder_radius_mm"] * 1e-3, ctx["cylinder_height_m"])}
 
     def responses(self, raw, spec) -> dict:
-        values = raw["values"]
+        values = raw.values
         ctx = self.context(spec)
         for stage in ("fill_ke", "heap_ke"):
             if stage not in values:
@@ -223,7 +222,7 @@ class AngleOfRepose(Geometry):
         if lost > spec.conds["max_lost_fraction"] * inserted:
             raise ResponseError("lost_particles", f"{lost} of {inserted} particles left the domain "
                                 f"(allowed: {spec.conds['max_lost_fraction']:g} of them)")
-        dump = Path(raw["run_dir"]) / "final.dump"
+        dump = raw.file("final.dump")
         if not dump.exists():
             raise ResponseError("missing_output", "final.dump was not written")
         particles = heap.read_dump(dump)[:, 2:6]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from ..core.curve import Curve
+from ..core.raw import RawOutput
 
 
 @dataclass(frozen=True)
@@ -135,8 +136,9 @@ class Geometry(ABC):
         return []
 
     @abstractmethod
-    def responses(self, raw: Mapping[str, Any], spec) -> dict[str, float | Curve]:
-        """Observables from the adapter's raw output. May raise ResponseError with a reason."""
+    def responses(self, raw: RawOutput, spec) -> dict[str, float | Curve]:
+        """Observables from the run's RawOutput (the adapter's reading of its solver's files, core/raw.py).
+        May raise ResponseError with a reason."""
 
 
 class ConditionsView:

@@ -10,7 +10,6 @@ test, so they can be checked against each other.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -74,18 +73,13 @@ class DropTest(Geometry):
                 "total_steps": int(math.ceil(total_time / dt)), "record_every": max(1, c["steps_per_contact"] // 50)}
 
     def responses(self, raw, spec) -> dict:
-        if "t" in raw:  # YADE writes the trajectory into output.json
-            t, z, vz = (np.asarray(raw[k], dtype=float) for k in ("t", "z", "vz"))
-            final = int(raw.get("final", 0)) + len(self.context(spec)["bed_positions"])
-        else:  # LIGGGHTS: fix print file
-            path = Path(raw["run_dir"]) / "trajectory.txt"
-            if not path.exists():
-                raise ResponseError("missing_output", "trajectory.txt was not written")
-            data = np.loadtxt(path, comments="#", ndmin=2)
-            t, z, vz = data[:, 0], data[:, 1], data[:, 2]
-            final = int(raw["values"].get("final", 0))
+        if not all(k in raw.series for k in ("t", "z", "vz")):
+            raise ResponseError("missing_output", "the run recorded no trajectory (t, z, vz)")
+        t, z, vz = (raw.series[k] for k in ("t", "z", "vz"))
         ctx = self.context(spec)
-        if final != 1 + len(ctx["bed_positions"]):
+        # particles at the end against those the deck counts in (`expected`: the sphere and its bed; a deck
+        # that counts the sphere alone reports neither more)
+        if int(raw.values.get("final", 0)) != int(raw.values.get("expected", 1)):
             raise ResponseError("lost_particles", "the sphere left the domain")
         r = ctx["contact_centre_z_m"]  # contact when the centre comes this low
         touching = np.nonzero(z < r)[0]

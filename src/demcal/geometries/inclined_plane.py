@@ -64,15 +64,12 @@ class InclinedPlane(Geometry):
         return {}
 
     def responses(self, raw, spec) -> dict:
-        from pathlib import Path
-        log = (Path(raw["run_dir"]) / "log.liggghts").read_text(errors="replace").splitlines()
-        settled = [line.split() for line in log if line.startswith("DEMCAL settled")]
-        tilts = [line.split()[1:] for line in log if line.startswith("DEMCAL_TILT")]
+        settled, tilts = raw.lines.get("settled", []), raw.lines.get("TILT", [])
         if not settled or not tilts:
             raise ResponseError("missing_output", "the deck did not report the settled positions and the tilt")
-        if int(raw["values"].get("inserted", 0)) != 5:
+        if int(raw.values.get("inserted", 0)) != 5:
             raise ResponseError("missing_output", "the sphere and the 4-sphere clump were not both inserted")
-        ball0, clump0 = float(settled[0][2]), float(settled[0][3])
+        ball0, clump0 = float(settled[0][0]), float(settled[0][1])
         limit = spec.conds["onset_distance_radii"] * spec.mat["particle_radius_m"]
 
         speed = spec.conds["onset_speed_m_s"]

@@ -85,16 +85,16 @@ class ThreePointBending(Geometry):
         return c["beam_length_mm"] * c["beam_width_mm"] * c["beam_height_mm"] * 1e-9
 
     def responses(self, raw, spec) -> dict:
-        d = np.asarray(raw.get("displacement_m", [])) * 1e3
-        force = np.asarray(raw.get("punch_force_N", []))
-        reaction = np.asarray(raw.get("support_force_N", []))
+        d = raw.series.get("displacement_m", np.zeros(0)) * 1e3
+        force = raw.series.get("punch_force_N", np.zeros(0))
+        reaction = raw.series.get("support_force_N", np.zeros(0))
         if d.size < 3:
             raise ResponseError("missing_output", "fewer than 3 recorded points on the force curve")
         if curves.peak(d, force)[2] <= 0:
             raise ResponseError("no_response", "the punch never carried a positive force")
         return {
             **curves.loading_test(d, force, reaction),
-            "bonds_broken_fraction": curves.broken_fraction(raw),
+            "bonds_broken_fraction": curves.broken_fraction(raw.values),
             "force_displacement": Curve.of("displacement_mm", "force_N", d, force),
         }
 

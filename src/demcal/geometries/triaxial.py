@@ -95,23 +95,23 @@ class Triaxial(Geometry):
                 "max_compaction_checks": 400}
 
     def responses(self, raw, spec) -> dict:
-        strain = np.asarray(raw.get("axial_strain", []))
-        q = np.asarray(raw.get("deviator_Pa", [])) / 1e3
-        vol = np.asarray(raw.get("volumetric_strain", []))
-        ratio = np.asarray(raw.get("bottom_over_top", []))
+        strain = raw.series.get("axial_strain", np.zeros(0))
+        q = raw.series.get("deviator_Pa", np.zeros(0)) / 1e3
+        vol = raw.series.get("volumetric_strain", np.zeros(0))
+        ratio = raw.series.get("bottom_over_top", np.zeros(0))
         if strain.size < 5:
             raise ResponseError("missing_output", "fewer than 5 recorded points on the deviator curve")
         i, e_peak, q_peak = curves.peak(strain, q)
         if q_peak <= 0:
             raise ResponseError("no_response", "the deviator stress never became positive")
-        sigma3 = raw["confining_Pa"] / 1e3
+        sigma3 = raw.values["confining_Pa"] / 1e3
         window = slice(max(0, i - 2), i + 3)
         return {
             "peak_deviator_kPa": q_peak, "axial_strain_at_peak": e_peak, "failure_stress_kPa": q_peak + sigma3,
             "initial_modulus_MPa": curves.elastic_slope(strain, q) / 1e3,
-            "volumetric_strain_at_peak": float(vol[i]), "porosity": float(raw["porosity"]),
+            "volumetric_strain_at_peak": float(vol[i]), "porosity": float(raw.values["porosity"]),
             "quasi_static_ratio": float(np.mean(ratio[window])),
-            "bonds_broken_fraction": curves.broken_fraction(raw),
+            "bonds_broken_fraction": curves.broken_fraction(raw.values),
             "deviator_curve": Curve.of("axial_strain", "deviator_kPa", strain, q),
             "volumetric_curve": Curve.of("axial_strain", "volumetric_strain", strain, vol),
         }

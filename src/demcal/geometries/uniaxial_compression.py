@@ -90,9 +90,9 @@ class UniaxialCompression(Geometry):
 
     def responses(self, raw, spec) -> dict:
         c = spec.conds
-        d = np.asarray(raw.get("displacement_m", [])) * 1e3
-        force = np.asarray(raw.get("plate_force_N", []))
-        reaction = np.asarray(raw.get("support_force_N", []))
+        d = raw.series.get("displacement_m", np.zeros(0)) * 1e3
+        force = raw.series.get("plate_force_N", np.zeros(0))
+        reaction = raw.series.get("support_force_N", np.zeros(0))
         if d.size < 3:
             raise ResponseError("missing_output", "fewer than 3 recorded points on the force curve")
         if curves.peak(d, force)[2] <= 0:
@@ -100,10 +100,10 @@ class UniaxialCompression(Geometry):
         result = curves.loading_test(d, force, reaction)
         area = (math.pi * (c["diameter_mm"] * 1e-3) ** 2 / 4 if c["orientation"] == "axial"
                 else c["diameter_mm"] * c["length_mm"] * 1e-6)
-        height = raw.get("specimen_height_m", self._along_load(c))
+        height = raw.values.get("specimen_height_m", self._along_load(c))
         return {**result, "peak_stress_MPa": result["peak_force_N"] / area / 1e6,
                 "strain_at_peak": result["displacement_at_peak_mm"] * 1e-3 / height,
-                "bonds_broken_fraction": curves.broken_fraction(raw),
+                "bonds_broken_fraction": curves.broken_fraction(raw.values),
                 "force_displacement": Curve.of("displacement_mm", "force_N", d, force)}
 
     def warnings(self, responses) -> list[str]:

@@ -45,10 +45,11 @@ def loading_test(displacement_mm: np.ndarray, force_N: np.ndarray, reaction_N: n
     }
 
 
-def broken_fraction(raw: dict) -> float:
-    """Fraction of the initial bonds broken at the end (0 when the specimen had no bonds)."""
-    initial = raw.get("bonds_initial", 0)
-    return (initial - raw.get("bonds_final", 0)) / initial if initial else 0.0
+def broken_fraction(values: dict) -> float:
+    """Fraction of the initial bonds broken at the end (0 when the specimen had no bonds), from a run's
+    values `bonds_initial` and `bonds_final`."""
+    initial = values.get("bonds_initial", 0)
+    return (initial - values.get("bonds_final", 0)) / initial if initial else 0.0
 
 
 def regions(x, y, bins: int = 4) -> list[tuple[str, np.ndarray]]:

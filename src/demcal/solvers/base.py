@@ -6,7 +6,8 @@ An adapter knows its solver's syntax and output, nothing about designs or calibr
 - `render(spec, env, geometry)`: {file name: text} for a run directory (deck or script + meshes).
 - `command(run_dir)`: argv to launch, from the profile; `environment()`: extra variables.
 - `failure(run_dir, returncode)`: a Failure recognised in the output, or None.
-- `parse(run_dir)`: raw output (a dict) for the geometry to turn into responses.
+- `parse(run_dir)`: the run's RawOutput (core/raw.py: named values, series and marked lines, whatever the
+  solver's own formats), for the geometry to turn into responses.
 
 What a solver can run is declared here, once, by its adapter: the geometries, contact laws and effects
 it has templates for (templates/<solver>/<geometry>.j2, effects/<effect>.j2; tests/test_render.py checks
@@ -22,6 +23,7 @@ from typing import Any
 import jinja2
 
 from ..core.failures import Failure
+from ..core.raw import RawOutput
 from ..core.spec import RunSpec
 from ..geometries.base import Geometry
 from ..model import Model
@@ -79,7 +81,7 @@ class SolverAdapter(ABC):
     def failure(self, run_dir: Path, returncode: int) -> Failure | None: ...
 
     @abstractmethod
-    def parse(self, run_dir: Path) -> dict[str, Any]: ...
+    def parse(self, run_dir: Path) -> RawOutput: ...
 
 
 SOLVERS: dict[str, SolverAdapter] = {}

@@ -1,6 +1,8 @@
 """LIGGGHTS adapter: renders a deck, runs `liggghts -in in.liggghts` headless, reads its log.
 
-Decks report values by `print "DEMCAL name value"` lines, which reach the log file. The executable
+Decks report values by `print "DEMCAL name value"` lines, which reach the log file; other lines a deck
+prints as `DEMCAL name fields…` or `DEMCAL_NAME fields…` are kept by name, and a `fix print` file whose
+title names its columns (`title "# t z vz"`) becomes named series: the run's RawOutput. The executable
 runs under `stdbuf -oL` with stdout captured to a file: otherwise "ERROR on proc 0" messages can be
 lost (SOLVERS.md).
 """
@@ -12,9 +14,11 @@ import re
 import shutil
 import subprocess
 from pathlib import Path
-from typing import Any
+
+import numpy as np
 
 from ..core.failures import Failure, Reason
+from ..core.raw import RawOutput
 from .base import SolverAdapter, register, tail
 from .profile import LiggghtsProfile, solver_threads
 
@@ -85,16 +89,49 @@ class LiggghtsAdapter(SolverAdapter):
                            tail(run_dir / STDOUT))
         return None
 
-    def parse(self, run_dir: Path) -> dict[str, Any]:
+    def parse(self, run_dir: Path) -> RawOutput:
         values: dict[str, float] = {}
+        lines: dict[str, list[list[str]]] = {}
         log = run_dir / LOG
         if not log.exists():
             raise FileNotFoundError(f"{log} missing")
         for line in log.read_text(errors="replace").splitlines():
-            match = _VALUE.match(line.strip())
-            if match:
+            line = line.strip()
+            match = _VALUE.match(line)
+            if match and _number(match.group(2)):
                 values[match.group(1)] = float(match.group(2))
-        return {"values": values, "run_dir": str(run_dir)}
+            elif line.startswith("DEMCAL_") or line.startswith("DEMCAL "):
+                marker, *fields = line[len("DEMCAL_"):].split() if line[6] == "_" else line.split()[1:]
+                lines.setdefault(marker, []).append(fields)
+        series: dict[str, np.ndarray] = {}
+        for path in sorted(run_dir.glob("*.txt")):
+            if path.name not in (STDOUT, "stderr.txt"):
+                series.update(_titled_columns(path))
+        return RawOutput(run_dir, values, series, lines)
+
+
+def _number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _titled_columns(path: Path) -> dict[str, np.ndarray]:
+    """A fix print file whose first line names its columns ("# t z vz"), as named columns; any other
+    file, nothing."""
+    with open(path, errors="replace") as handle:
+        names = handle.readline().lstrip("#").split()
+    if not names or not all(n.isidentifier() for n in names):
+        return {}
+    try:
+        data = np.loadtxt(path, comments="#", ndmin=2)
+    except ValueError:
+        return {}
+    if data.size and data.shape[1] != len(names):
+        return {}
+    return {n: (data[:, i] if data.size else np.zeros(0)) for i, n in enumerate(names)}
 
 
 register(LiggghtsAdapter())

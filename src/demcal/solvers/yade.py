@@ -16,7 +16,10 @@ from typing import Any
 
 from ..bonds import disk_area_m2, weibull_for_cov, yade_bond_from_params
 from ..cohesion import typical_overlap_m
+import numpy as np
+
 from ..core.failures import Failure, Reason
+from ..core.raw import RawOutput
 from .base import SolverAdapter, register, tail
 from .profile import YadeProfile
 
@@ -99,11 +102,12 @@ class YadeAdapter(SolverAdapter):
             return Failure(reason, f"yade script failed: {last}", err)
         return None
 
-    def parse(self, run_dir: Path) -> dict[str, Any]:
-        path = run_dir / OUTPUT
-        data = json.loads(path.read_text())
-        data["run_dir"] = str(run_dir)
-        return data
+    def parse(self, run_dir: Path) -> RawOutput:
+        """output.json: its numbers are the values, its lists the series."""
+        data = json.loads((run_dir / OUTPUT).read_text())
+        values = {k: float(v) for k, v in data.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        series = {k: np.asarray(v, dtype=float) for k, v in data.items() if isinstance(v, list)}
+        return RawOutput(run_dir, values, series)
 
 
 register(YadeAdapter())
