@@ -130,7 +130,10 @@ def table(records: list[dict]) -> str:
     null = [r for r in records if r["null"]]
     lines += ["", f"Hidden effect ranked first, beyond noise, verdict 'missing': {sum(map(hit, effect))} of {len(effect)}; "
               f"ranked first and beyond noise (a tie included): {sum(map(first, effect))} of {len(effect)}; "
-              f"'nothing missing' on null cases: {sum(map(hit, null))} of {len(null)}; confident wrong answers: "
+              f"'nothing missing' on null cases: {sum(map(hit, null))} of {len(null)}; null cases with an effect "
+              f"named (false positives): "
+              f"{sum(1 for r in null if r['verdict_kind'] in ('missing', 'indistinguishable'))} of {len(null)}; "
+              f"confident wrong answers: "
               f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}."]
     return "\n".join(lines)
 

@@ -140,7 +140,9 @@ class OptunaCalibration(CalibrationMethod):
                 f"{', '.join(summary['targets'])}",
                 f"  {summary['trials']} trial(s), {summary['failed_trials']} failed; stopped: {summary['stopped']}; "
                 f"best trial {summary['best_trial']} (objective {summary['objective']:.4g}); storage "
-                f"{summary['storage']}"] + value_lines(summary)
+                f"{summary['storage']}",
+                f"  watch or browse it: optuna-dashboard {summary['storage']}  (pip install 'demcal[dashboard]')"
+                ] + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:
         import optuna
