@@ -96,3 +96,19 @@ def test_doubling_the_seeds_when_the_runs_scatter_brings_the_fit_closer_to_the_t
     assert not any(d for _, d in plain) and sum(d for _, d in widened) >= 6, widened
     a, b = statistics.median(m for m, _ in widened), statistics.median(m for m, _ in plain)
     assert a < 0.8 * b, (a, b)
+
+
+def test_a_tolerance_met_on_lucky_seeds_is_checked_on_twice_the_seeds(tmp_path):
+    # one heap (measured 26 deg: the truth at coded 0.6): on two seeds a point off by two tolerances can look
+    # within one; checked on four, fewer fits stop far from the truth
+    text = STUDY.split('[[tests]]\nname = "heap_b"')[0].replace("value = 24.0", "value = 26.0")
+    text += '[calibration]\nmethod = "least_squares"\ntargets = ["heap_a.angle_of_repose_deg"]\nreplicates = 2\n'
+
+    def far(salt: int, widen: bool) -> bool:
+        ls = LeastSquaresCalibration(load(write_study(tmp_path / f"one-{salt}-{widen}", text)), quiet=True)
+        ls.evaluator, ls.widen_on_scatter = _Heaps(salt), widen
+        return abs((ls.run(until="iterate")["calibrated"]["friction_pp"] - 0.5) / 0.3 - 0.6) > 0.2
+
+    plain = sum(far(salt, False) for salt in range(40))
+    checked = sum(far(salt, True) for salt in range(40))
+    assert checked <= 0.6 * plain, (checked, plain)

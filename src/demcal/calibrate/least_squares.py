@@ -8,9 +8,10 @@ the trust region grows and the sensitivities are *updated* from the step just ta
 update: the model is made exact along the step) instead of measured again, so an iteration costs one
 point, not one per parameter. A worse point is rejected, the region halves, and the sensitivities are
 measured afresh at the best point (an update that misled is not trusted twice). On tests whose runs
-scatter between seeds, the first rejection doubles the seeds from then on and measures the best point
-and its sensitivities again on them: a point accepted on lucky seeds, or a finite difference that the
-seeds' luck turned the wrong way, would otherwise block every step that follows. It stops when every
+scatter between seeds, the first rejection (or a first "every target within tolerance") doubles the
+seeds from then on and measures the best point and its sensitivities again on them: a point accepted on
+lucky seeds, or a finite difference that the seeds' luck turned the wrong way, would otherwise block
+every step that follows, and a tolerance met on two lucky seeds would stop the fit. It stops when every
 target is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)), when
 the run budget is spent, when the trust region has shrunk to nothing (stalled), or after
 max_iterations; the summary says which, and how far from converged it stopped: the chi2 the linear
@@ -78,6 +79,14 @@ class LeastSquaresCalibration(CalibrationMethod):
         measurements, updates, updated, widened = 1, 0, False, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
             stop = self._stop_reason(best[1], trust)
+            if stop and stop.startswith("every target") and not widened:
+                # within tolerance on seeds whose luck may be all it is: the same check on twice the seeds
+                best, seeds, note = self._maybe_widen(best, seeds, names)
+                if note:
+                    widened, measurements = True, measurements + 1
+                    self._record(history, iteration, best[0], best[4], best[3], True, trust,
+                                 f"within tolerance: {note}")
+                    continue
             if stop:
                 break
             values, r, columns = best[0], best[1], best[2]
@@ -90,13 +99,9 @@ class LeastSquaresCalibration(CalibrationMethod):
             trial = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares")
             chi2 = float(np.nansum(trial.residual**2))
             accepted = chi2 < best[3]
-            if accepted:  # Broyden: make the linear model exact along the step just taken
-                # the step as the coded coordinates of the point run (the values rendered), not the proposed one
-                step = np.array([n.x0 - u.x0 for n, u in zip(self._unknowns(proposal), unknowns)])
-                ok = np.isfinite(trial.residual) & np.isfinite(r)
-                change = np.where(ok, trial.residual - r, 0.0)
-                columns = columns + np.outer(change - columns @ step, step) / max(float(step @ step), 1e-12)
-                best = (proposal, trial.residual, columns, chi2, trial)
+            if accepted:
+                best = (proposal, trial.residual, self._broyden(columns, r, trial.residual, proposal, unknowns),
+                        chi2, trial)
                 trust = min(1.0, trust * 1.5)
                 updates += 1
                 how = "Broyden update"
@@ -110,22 +115,35 @@ class LeastSquaresCalibration(CalibrationMethod):
             else:  # the sensitivities were measured there: only the trust region shrinks
                 trust /= 2.0
                 how = "rejected"
-            if self.widen_on_scatter and not accepted and not widened and self._seed_noisy(best[4], len(seeds)):
-                # the runs scatter: from here on twice the seeds, and the best point and its sensitivities
-                # measured again on them (a lucky best point, or a sensitivity of the wrong sign, would
-                # otherwise block every step)
-                before, seeds, widened = best[3], list(range(1, 2 * len(seeds) + 1)), True
-                fresh = measure_resolved(self.evaluator, self.study, best[0], self._unknowns(best[0]), self.items,
-                                         seeds, "least squares: the best point on more seeds")
-                best = (best[0], fresh.residual, fresh.columns(names), float(np.nansum(fresh.residual**2)), fresh)
-                measurements += 1
-                how += f"; from here on seeds 1-{len(seeds)}, the best point measured again: chi2 {before:.4g} -> " \
-                       f"{best[3]:.4g}"
+            if not accepted and not widened:  # a lucky best point, or a slope of the wrong sign, blocks every step
+                best, seeds, note = self._maybe_widen(best, seeds, names)
+                if note:
+                    widened, measurements, how = True, measurements + 1, f"{how}; {note}"
             updated = accepted
             self._record(history, iteration, proposal, trial, chi2, accepted, trust, how)
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"
         return self._finish(best, history, stop, measurements, updates, seeds, until)
+
+    def _broyden(self, columns: np.ndarray, r: np.ndarray, r_new: np.ndarray, proposal: dict, unknowns) -> np.ndarray:
+        """Broyden's rank-one update: the linear model made exact along the step just taken (the step as the
+        coded coordinates of the point run, the values rendered, not the proposed ones)."""
+        step = np.array([n.x0 - u.x0 for n, u in zip(self._unknowns(proposal), unknowns)])
+        change = np.where(np.isfinite(r_new) & np.isfinite(r), r_new - r, 0.0)
+        return columns + np.outer(change - columns @ step, step) / max(float(step @ step), 1e-12)
+
+    def _maybe_widen(self, best: tuple, seeds: list[int], names: list[str]) -> tuple[tuple, list[int], str]:
+        """When the best point's chi2 carries seed noise: twice the seeds from here on, the best point and its
+        sensitivities measured again on them (the first ones come from the store), and a note saying so;
+        otherwise all as it was and no note."""
+        if not self.widen_on_scatter or not self._seed_noisy(best[4], len(seeds)):
+            return best, seeds, ""
+        seeds = list(range(1, 2 * len(seeds) + 1))
+        fresh = measure_resolved(self.evaluator, self.study, best[0], self._unknowns(best[0]), self.items, seeds,
+                                 "least squares: the best point on more seeds")
+        chi2 = float(np.nansum(fresh.residual**2))
+        return ((best[0], fresh.residual, fresh.columns(names), chi2, fresh), seeds,
+                f"from here on seeds 1-{len(seeds)}, the best point measured again: chi2 {best[3]:.4g} -> {chi2:.4g}")
 
     @staticmethod
     def _seed_noisy(sens, replicates: int) -> bool:
