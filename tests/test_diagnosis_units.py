@@ -227,8 +227,7 @@ def test_a_candidate_is_judged_by_its_best_point_run_again_not_by_its_luckiest_r
     assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] != "missing", d["verdict"]
     assert d["candidates"][0]["rounds"][-1]["confirmation"] is True
     # the confirmation's seed noise is that of a mean over its 4 seeds, not over the refit's 2
-    from demcal.diagnosis.refit import seed_noise
-    from demcal.evaluation.scatter import chi2_noise_sd
+    from demcal.evaluation.scatter import chi2_noise_sd, seed_noise
     z = hyps[1].best.z
     assert d["candidates"][0]["chi2_own_noise_sd"] == pytest.approx(chi2_noise_sd(z, seed_noise(sens, 4)))
     assert chi2_noise_sd(z, seed_noise(sens, 4)) < chi2_noise_sd(z, seed_noise(sens))

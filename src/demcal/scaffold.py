@@ -67,7 +67,7 @@ def set_in_file(study) -> list[str]:
 def unread_parameters(study, names: list[str] | None = None) -> list[str]:
     """Of the study's parameters (or `names`), those no test reads: rendering every test with the parameter
     changed (by 10 %, or to a tenth of its default range when it is 0) leaves every file as it was."""
-    values = study.start_values()
+    values = study.parameter_values()  # what study.spec renders when nothing is overridden
     base = {name: render_files(study.spec(name, {}), study.folder) for name in study.tests}
     unread = []
     for name, p in study.model.parameter_defs.items():

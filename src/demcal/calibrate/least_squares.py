@@ -33,7 +33,7 @@ from ..core.fileio import output_folder
 from ..core.tables import write_json, write_table
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
-from ..evaluation.scatter import chi2_noise_sd
+from ..evaluation.scatter import chi2_noise_sd, seed_noise
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from ..study.methods import LEAST_SQUARES
@@ -136,7 +136,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         """When the best point's chi2 carries seed noise: twice the seeds from here on, the best point and its
         sensitivities measured again on them (the first ones come from the store), and a note saying so;
         otherwise all as it was and no note."""
-        if not self.widen_on_scatter or not self._seed_noisy(best[4], len(seeds)):
+        if not self.widen_on_scatter or not self._seed_noisy(best[4]):
             return best, seeds, ""
         seeds = list(range(1, 2 * len(seeds) + 1))
         fresh = measure_resolved(self.evaluator, self.study, best[0], self._unknowns(best[0]), self.items, seeds,
@@ -146,11 +146,10 @@ class LeastSquaresCalibration(CalibrationMethod):
                 f"from here on seeds 1-{len(seeds)}, the best point measured again: chi2 {best[3]:.4g} -> {chi2:.4g}")
 
     @staticmethod
-    def _seed_noisy(sens, replicates: int) -> bool:
+    def _seed_noisy(sens) -> bool:
         """The best point's chi2 carries more than 1 of seed noise (the scatter of its means over the seeds):
         enough to make a worse point look better than it."""
-        tau = sens.sim_std / math.sqrt(replicates) / sens.sigma
-        return chi2_noise_sd(sens.residual, tau) > 1.0
+        return chi2_noise_sd(sens.residual, seed_noise(sens)) > 1.0
 
     def _stop_reason(self, residual: np.ndarray, trust: float) -> str | None:
         if float(np.nanmax(np.abs(residual))) <= self.cfg["tolerance_z"]:

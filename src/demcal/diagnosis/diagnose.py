@@ -39,6 +39,7 @@ from ..errors import Problem, StudyInvalid
 from ..evaluation.elements import elements
 from ..evaluation.evaluator import (Evaluator, calibrated_point, distinct_runs, element_means, failures_of,
                                     values_by_element)
+from ..evaluation.scatter import seed_noise
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, measure_resolved
 from ..geometries import GEOMETRIES
@@ -49,7 +50,7 @@ from ..study import Study, TestDef, model_problems
 from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
 from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose,
-                    score, seed_noise, unfinished)
+                    score, unfinished)
 from .verdict import analyse, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range

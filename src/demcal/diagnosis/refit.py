@@ -198,9 +198,3 @@ def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -
         return False
     margin = max(float(chi2_dist.ppf(0.99, 1)), 3.0 * chi2_noise_sd(best.z, tau))
     return best.chi2 - proposal.predicted_chi2 > margin
-
-
-def seed_noise(sens, seeds: int = 0) -> np.ndarray:
-    """Seed noise of a simulated mean over the replicates (or over `seeds` seeds), in units of each
-    element's sigma."""
-    return sens.sim_std / math.sqrt(seeds or sens.replicates) / sens.sigma

@@ -9,14 +9,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
-from ..evaluation.scatter import chi2_noise_sd
+from ..evaluation.scatter import chi2_noise_sd, seed_noise
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..solvers import solvers_running
 from ..study import Study
 from .compare import trend_groups
 from .probes import moot_tests, setting
-from .refit import Hypothesis, seed_noise
+from .refit import Hypothesis
 
 WITHIN_NOISE_Z = 3.0
 # the misfit is beyond noise when chi2 exceeds this quantile of chi-square (dof = elements - parameters): a

@@ -88,3 +88,9 @@ def chi2_noise_sd(z: np.ndarray, tau: np.ndarray) -> float:
     scatter of a mean over the replicates, in units of sigma): var(z^2) = 4 z^2 tau^2 + 2 tau^4."""
     ok = np.isfinite(z) & np.isfinite(tau)
     return float(math.sqrt(np.sum(4 * z[ok] ** 2 * tau[ok] ** 2 + 2 * tau[ok] ** 4)))
+
+
+def seed_noise(sens, seeds: int = 0) -> np.ndarray:
+    """Seed noise of a simulated mean over the replicates (or over `seeds` seeds), in units of each
+    element's sigma."""
+    return sens.sim_std / math.sqrt(seeds or sens.replicates) / sens.sigma

@@ -100,9 +100,8 @@ class LiggghtsAdapter(SolverAdapter):
             match = _VALUE.match(line)
             if match and _number(match.group(2)):
                 values[match.group(1)] = float(match.group(2))
-            elif line.startswith("DEMCAL_") or line.startswith("DEMCAL "):
-                marker, *fields = line[len("DEMCAL_"):].split() if line[6] == "_" else line.split()[1:]
-                lines.setdefault(marker, []).append(fields)
+            elif line.startswith(("DEMCAL_", "DEMCAL ")) and (parts := line[len("DEMCAL_"):].split()):
+                lines.setdefault(parts[0], []).append(parts[1:])
         series: dict[str, np.ndarray] = {}
         for path in sorted(run_dir.glob("*.txt")):
             if path.name not in (STDOUT, "stderr.txt"):

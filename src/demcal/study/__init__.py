@@ -6,8 +6,8 @@ memory, so a geometry that cannot be built from its conditions is an error befor
 
 A package: definitions (the typed study), checker, sections, calibration, guards, loader.
 """
-from .definitions import (PLACEHOLDER, STUDY_FILE, CalibrationConfig, CurveMeasurement, ParameterSetting, ScalarMeasurement, Study,
-                          TestDef)
+from .definitions import (PLACEHOLDER, STUDY_FILE, CalibrationConfig, CurveMeasurement, ParameterSetting,
+                          ScalarMeasurement, Study, TestDef)
 from .guards import ALLOW_LARGE
 from .loader import load
 from .sections import model_problems
