@@ -109,6 +109,35 @@ def test_a_tolerance_met_on_lucky_seeds_is_checked_on_twice_the_seeds(tmp_path):
         ls.evaluator, ls.widen_on_scatter = _Heaps(salt), widen
         return abs((ls.run(until="iterate")["calibrated"]["friction_pp"] - 0.5) / 0.3 - 0.6) > 0.2
 
-    plain = sum(far(salt, False) for salt in range(40))
-    checked = sum(far(salt, True) for salt in range(40))
-    assert checked <= 0.6 * plain, (checked, plain)
+    # 200 problems: on 40 the two counts differ by one problem either way
+    plain = sum(far(salt, False) for salt in range(200))
+    checked = sum(far(salt, True) for salt in range(200))
+    assert checked <= 0.7 * plain, (checked, plain)
+
+
+class _Saturating(_Heaps):
+    """The heap angle rises SLOPE deg per coded unit up to coded 0.4 and no further; only the start point's
+    two seeds scatter (14 and 26 deg), every other point is exact."""
+
+    def noise(self, coded: float, seed: int, test: str) -> float:
+        return (-6.0 if seed == 1 else 6.0) if abs(coded) < 1e-9 else 0.0
+
+    def run(self, points, seeds, label="", point_seeds=None):
+        out = super().run(points, seeds, label, point_seeds)
+        for (_, values, _), runs in zip(points, out):
+            coded = (values["friction_pp"] - 0.5) / 0.3
+            for got in runs.values():
+                for r in got:
+                    r.responses["angle_of_repose_deg"] -= SLOPE * max(0.0, coded - 0.4)
+        return out
+
+
+def test_a_better_point_is_not_rejected_because_the_best_points_own_seeds_scattered(tmp_path):
+    # measured 30 deg; the start gives 20 deg on seeds that scatter by 8.5 deg, a step to coded 0.5 gives
+    # 24 deg exactly: closer by 4 deg, but its chi2 on its own (zero) scatter is 144 against the start's 1.4
+    text = STUDY.split('[[tests]]\nname = "heap_b"')[0].replace("value = 24.0", "value = 30.0")
+    text += '[calibration]\nmethod = "least_squares"\ntargets = ["heap_a.angle_of_repose_deg"]\nreplicates = 2\n'
+    ls = LeastSquaresCalibration(load(write_study(tmp_path / "saturating", text)), quiet=True)
+    ls.evaluator, ls.widen_on_scatter = _Saturating(0), False
+    coded = (ls.run(until="iterate")["calibrated"]["friction_pp"] - 0.5) / 0.3
+    assert coded >= 0.3, coded

@@ -7,8 +7,9 @@ machinery). Each iteration solves the linearised bounded least-squares problem i
 the trust region grows and the sensitivities are *updated* from the step just taken (Broyden's rank-one
 update: the model is made exact along the step) instead of measured again, so an iteration costs one
 point, not one per parameter. A worse point is rejected, the region halves, and the sensitivities are
-measured afresh at the best point (an update that misled is not trusted twice). On tests whose runs
-scatter between seeds, the first rejection (or a first "every target within tolerance") doubles the
+measured afresh at the best point (an update that misled is not trusted twice). The two points are
+compared under one sigma (the trial's: the seed scatter pooled over the store as it is now). On tests
+whose runs scatter between seeds, the first rejection (or a first "every target within tolerance") doubles the
 seeds from then on and measures the best point and its sensitivities again on them: a point accepted on
 lucky seeds, or a finite difference that the seeds' luck turned the wrong way, would otherwise block
 every step that follows, and a tolerance met on two lucky seeds would stop the fit. It stops when every
@@ -24,7 +25,7 @@ from the previous calibration and the diagnosis's refitted values); the DoE chai
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -98,6 +99,7 @@ class LeastSquaresCalibration(CalibrationMethod):
             proposal = {**values, **{u.name: u.actual(u.x0 + d) for u, d in zip(unknowns, fit.step)}}
             trial = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares")
             chi2 = float(np.nansum(trial.residual**2))
+            best = self._on_scatter_of(best, trial)
             accepted = chi2 < best[3]
             if accepted:
                 best = (proposal, trial.residual, self._broyden(columns, r, trial.residual, proposal, unknowns),
@@ -124,6 +126,16 @@ class LeastSquaresCalibration(CalibrationMethod):
         else:
             stop = f"max_iterations ({self.cfg['max_iterations']}) reached"
         return self._finish(best, history, stop, measurements, updates, seeds, until)
+
+    @staticmethod
+    def _on_scatter_of(best: tuple, trial) -> tuple:
+        """The best point's residual, sensitivities (in z units) and chi2 under the trial's sigma. The pooled
+        seed scatter changes as the store grows, and a chi2 whose sigma was pooled when the store held a
+        few scattered points is not comparable with one pooled now: both points are judged on one scale."""
+        values, _, columns, _, sens = best
+        now = replace(sens, sim_std=trial.sim_std, sigma=trial.sigma)
+        factor = sens.sigma / trial.sigma
+        return values, now.residual, columns * factor[:, None], float(np.nansum(now.residual**2)), now
 
     def _broyden(self, columns: np.ndarray, r: np.ndarray, r_new: np.ndarray, proposal: dict, unknowns) -> np.ndarray:
         """Broyden's rank-one update: the linear model made exact along the step just taken (the step as the
