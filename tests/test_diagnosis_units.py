@@ -146,6 +146,16 @@ def test_within_noise_says_nothing_is_missing(tmp_path):
     assert d["verdict_kind"] == "nothing" and "nothing is missing" in d["verdict"]
 
 
+def test_a_misfit_spread_over_every_element_within_3_sd_is_nothing_missing_with_the_bar_named(tmp_path):
+    # both heaps 3 deg too steep (z 2.7 each): chi2 14.4 on 1 dof is beyond the 99 % bar (6.6), no element
+    # beyond 3 sd, and no candidate gains: a model-form misfit, not a missing effect
+    d = _case(tmp_path, [3.0, 3.0], {"cohesion": (0.25, [2.6, 2.6])}, {"cohesion": [[0.3, 0.3], [1, 1], [3, 3]]})
+    assert not d["within_noise"] and d["baseline"]["within_tolerance"]
+    assert d["verdict_kind"] == "nothing" and "exceeds the 99 % bar" in d["verdict"], d["verdict"]
+    d = _case(tmp_path, [3.0, 3.6], {"cohesion": (0.25, [2.6, 3.2])}, {"cohesion": [[0.3, 0.3], [1, 1], [3, 3]]})
+    assert d["verdict_kind"] == "outside", d["verdict"]  # the large heap at z 3.2
+
+
 def test_a_misfit_no_candidate_explains_is_outside_the_registry(tmp_path):
     d = _case(tmp_path, [-6.0, 6.0], {"cohesion": (1.0, [-5.2, 5.4])}, {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
     assert not d["within_noise"] and d["verdict_kind"] == "outside", d["verdict"]

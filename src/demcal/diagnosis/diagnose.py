@@ -18,8 +18,11 @@ Every number a verdict rests on is measured with real solver runs:
    matches the trends, and no other comes close), "indistinguishable" (another that matches the trends
    and improves the fit plausibly, by AIC and chi2_95 of its parameters, lies within noise of it by AIC,
    against the seed noise of the two refit chi2 values: the tests that would separate them are named),
-   "nothing" (the refitted baseline is within noise and no candidate is beyond it), "outside" (the
-   misfit exceeds noise and no registered candidate explains it).
+   "nothing" (no candidate is beyond noise and every element of the refitted baseline lies within 3
+   combined sd; its chi2 may still exceed the chi-square bar, which assumes the model reproduces the
+   test as run: a laboratory's tools, packing and post-processing leave a misfit spread over every
+   element that no physical effect removes, and the verdict then says so), "outside" (no candidate is
+   beyond noise and some element stays beyond 3 sd: no registered effect explains it).
 
 The judging of 3-4 is verdict.py's; the Markdown, output.py's.
 

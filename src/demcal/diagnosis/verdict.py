@@ -157,14 +157,17 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
                      "noise_threshold": converge_threshold,
                      "converged": bool(chi2_now - chi2_0 <= converge_threshold)})
     dof = max(1, n - p)
-    within_noise = bool(chi2_0 <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof)
-                        and np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
+    # every element within 3 sd: the tolerance of "nothing"; the chi-square bar on top: "within noise"
+    within_tolerance = bool(np.all(np.abs(z0[np.isfinite(z0)]) <= WITHIN_NOISE_Z))
+    bar = float(chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof))
+    within_noise = bool(within_tolerance and chi2_0 <= bar)
     failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
     ref = _Reference(names, n, p, tau, chi2_0, sd_0, failing, trend_groups(study, items))
     ranked = [_candidate_row(study, h, items, calibrated, sens, ref) for h in hypotheses[1:]]
     # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
     ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
     ties = _ties(study, ranked, items)
+    base_row.update({"within_tolerance": within_tolerance, "chi2_bar": bar})
     kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
@@ -223,6 +226,13 @@ def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: 
         if within_noise:
             return "nothing", ("The misfit is within noise: nothing is missing (no candidate reduces the error "
                                "beyond noise)." + trend_note + note)
+        if baseline["within_tolerance"]:
+            return "nothing", (f"Nothing in the registry is missing: no candidate reduces the error beyond noise, "
+                               f"and every element is within {WITHIN_NOISE_Z:g} sd after the baseline's refit. Its "
+                               f"chi2 {baseline['chi2_best']:.3g} exceeds the 99 % bar {baseline['chi2_bar']:.3g} "
+                               "of a model that reproduces the tests as run, spread over the elements: look at how "
+                               "the tests were run (tools, packing, post-processing) before adding physics."
+                               + trend_note + note)
         return "outside", ("No candidate reduces the error beyond noise, although the misfit exceeds it"
                            + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the "
                            "tests' conditions, or the misfit needs an effect outside the registry." + trend_note + note)
