@@ -572,6 +572,14 @@ def test_batch_runs_a_table_and_reruns_from_cache(tmp_path):
     assert float(rows[2]["restitution_velocity"]) > float(rows[0]["restitution_velocity"])
     second = demcal("batch", str(folder), "--table", str(table), "--replicates", "2", check=True)
     assert "4 runs (4 cached, 0 failed)" in second.stdout
+    got = json.loads(demcal("batch", str(folder), "--table", str(table), "--replicates", "2", "--json",
+                            check=True).stdout)
+    assert (got["runs"], got["cached"], got["failed"]) == (4, 4, 0)
+    assert [r["key"] for r in got["rows"]] == [r["key"] for r in rows]
+    # the key render --json announces is the key the run got
+    rendered = json.loads(demcal("render", str(folder), "--test", "drop", "--set", "restitution_pw=0.3",
+                                 "--set", "friction_pw=0.5", "--json", check=True).stdout)
+    assert rendered["key"] == rows[0]["key"] and Path(rendered["files"][0]).is_file()
 
 
 def test_batch_refuses_a_bad_table_and_runs_nothing(tmp_path):

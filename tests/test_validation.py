@@ -306,3 +306,40 @@ def test_each_calibration_method_has_one_entry_and_one_engine(tmp_path):
     assert_field(problems, "calibration.optuna.sampler", "tpe", "cmaes")
     text = REPOSE_STUDY + '\n[calibration]\nmethod = "simplex"\ntargets = ["repose.angle_of_repose_deg"]\n'
     assert_field(problems_for(tmp_path / "m", text), "calibration.method", *METHODS)
+
+
+def test_every_listing_command_prints_json_and_validate_lists_problems_as_json(tmp_path):
+    import json
+    geometries = json.loads(demcal("geometries", "--json", check=True).stdout)
+    bending = next(g for g in geometries if g["name"] == "three_point_bending")
+    assert "yade" in bending["solvers"] and any(c["name"] == "tools" and c["choices"] for c in bending["conditions"])
+    effects = json.loads(demcal("effects", "--json", check=True).stdout)
+    rolling = next(e for e in effects["effects"] if e["name"] == "rolling_resistance")
+    assert rolling["parameters"][0]["off"] == 0.0 and len(rolling["parameters"][0]["default_range"]) == 2
+    design = json.loads(demcal("doe", "design", "box_behnken", "--factors", "a:0:1,b:1:2,c:0:3", "--json",
+                               check=True).stdout)
+    assert design["runs"] == 15 == len(design["rows"]) and {"a", "a_coded"} <= set(design["rows"][0])
+    folder = write_study(tmp_path / "ok", REPOSE_STUDY)
+    valid = json.loads(demcal("validate", str(folder), "--json", check=True).stdout)
+    assert valid["valid"] and valid["tests"][0]["geometry"] == "angle_of_repose"
+    bad = write_study(tmp_path / "bad", REPOSE_STUDY.replace("particle_radius_m", "particle_radius_mm"))
+    result = demcal("validate", str(bad), "--json")
+    invalid = json.loads(result.stdout)
+    assert result.returncode == 2 and not invalid["valid"]
+    assert any("particle_radius_mm" in p for p in invalid["problems"]), invalid
+
+
+def test_the_bash_completion_completes_commands_and_their_options(tmp_path):
+    import subprocess
+    script = tmp_path / "demcal.bash"
+    script.write_text(demcal("completion", "bash", check=True).stdout)
+
+    def complete(line: str) -> list[str]:
+        words = line.split(" ")
+        out = subprocess.run(["bash", "-c", f'source {script}; COMP_WORDS=({line}); COMP_CWORD={len(words) - 1}; '
+                              f'COMP_LINE="{line}"; COMP_POINT={len(line)}; _shtab_demcal; echo "${{COMPREPLY[@]}}"'],
+                             capture_output=True, text=True, check=True)
+        return out.stdout.split()
+
+    assert complete("demcal dia") == ["diagnose"]
+    assert "--candidates" in complete("demcal diagnose --c")

@@ -41,6 +41,11 @@ def cmd_doe_design(args) -> int:
     text = table.to_csv(index=False)
     if args.out:
         atomic_write(Path(args.out), text)
+    if args.json:
+        print(json.dumps({"kind": args.kind, "runs": len(table), "notes": list(design.notes),
+                          "log_scaled": [f.name for f in factors if f.log], "written": args.out,
+                          "rows": table.to_dict(orient="records")}))
+    elif args.out:
         print(f"wrote {args.out}: {len(table)} runs; {'; '.join(design.notes)}"
               + ("; log-scaled: " + ", ".join(f.name for f in factors if f.log) if any(f.log for f in factors) else ""))
     else:

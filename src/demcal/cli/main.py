@@ -5,6 +5,8 @@ import argparse
 import os
 import sys
 
+import shtab
+
 from .. import __version__
 from ..core.fileio import UnsafeOutput
 from ..errors import DemcalError, StudyInvalid, printable
@@ -26,17 +28,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for group in (_study_commands, _calibration_commands, _diagnosis_commands, _runs_commands, _doe_commands):
         group(sub)
-    sub.add_parser("geometries", help="list test geometries with conditions and responses").set_defaults(
-        func=cmd_geometries)
-    sub.add_parser("effects", help="list contact laws and physical effects with parameters").set_defaults(
-        func=cmd_effects)
+    p = sub.add_parser("completion", help="print a shell completion script (bash, zsh or tcsh)",
+                       description="Print a completion script for the shell, e.g. in ~/.bashrc: "
+                                   'eval "$(demcal completion bash)"')
+    p.add_argument("shell", choices=("bash", "zsh", "tcsh"))
+    p.set_defaults(func=lambda args: _completion(args.shell))
+    for name, help_, func in (("geometries", "list test geometries with conditions and responses", cmd_geometries),
+                              ("effects", "list contact laws and physical effects with parameters", cmd_effects)):
+        p = sub.add_parser(name, help=help_, description=help_)
+        p.add_argument("--json", action="store_true", help="print the list as JSON")
+        p.set_defaults(func=func)
     return parser
+
+
+def _completion(shell: str) -> int:
+    # generated from this parser, so it cannot fall behind the commands
+    print(shtab.complete(build_parser(), shell=shell))
+    return EXIT_OK
 
 
 def study_command(sub, name: str, help_: str, func) -> argparse.ArgumentParser:
     """A command on one study: STUDY, and the executor options for the commands that run solvers."""
     p = sub.add_parser(name, help=help_, description=help_)
-    p.add_argument("study", metavar="STUDY", help="study folder (holding study.toml) or the study.toml file")
+    p.add_argument("study", metavar="STUDY", help="study folder (holding study.toml) or the study.toml file"
+                   ).complete = shtab.FILE  # a folder or a file: the shell completes both
     p.set_defaults(func=func)
     if name in RUNNING_COMMANDS:
         p.add_argument("--executor", choices=("local", "dask"), default="local",
@@ -57,7 +72,8 @@ def _study_commands(sub) -> None:
     p.add_argument("--list", action="store_true", help="list the geometries and the solvers that run them")
     p.set_defaults(func=cmd_init)
 
-    study_command(sub, "validate", "check a study file; report every problem with its field", cmd_validate)
+    p = study_command(sub, "validate", "check a study file; report every problem with its field", cmd_validate)
+    p.add_argument("--json", action="store_true", help="print the result (or the problems) as one JSON object")
     for name, help_, func in (("render", "write the deck/script of one test for reading or editing", cmd_render),
                               ("run", "run one test (or reuse its cached run) and print the responses", cmd_run)):
         p = study_command(sub, name, help_, func)
@@ -65,10 +81,10 @@ def _study_commands(sub) -> None:
         p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
                        help="override a parameter (repeatable)")
         p.add_argument("--seed", type=int, default=1, help="replicate seed (default 1)")
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         if name == "render":
             p.add_argument("--out", help="output folder (default STUDY/rendered/TEST)")
         else:
-            p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
             p.add_argument("--timeout", type=float, help="seconds before the solver is killed (default: the test's)")
 
 
@@ -132,6 +148,7 @@ def _runs_commands(sub) -> None:
     p.add_argument("--replicates", type=int, default=1, help="seeds 1..K per point and test")
     p.add_argument("--workers", type=int, help="solver runs at once (default: one per core)")
     p.add_argument("--out", help="results CSV (default STUDY/batch/<table>-results.csv)")
+    p.add_argument("--json", action="store_true", help="print the counts, the files written and every row as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -149,6 +166,7 @@ def _doe_commands(sub) -> None:
     p.add_argument("--alpha", default="rotatable", choices=("rotatable", "orthogonal"))
     p.add_argument("--seed", type=int, help="randomise the run order with this seed (LHS/Sobol: the sample seed)")
     p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--json", action="store_true", help="print the design (rows, notes) as one JSON object")
     p.set_defaults(func=cmd_doe_design)
     p = doe.add_parser("analyze", help="regression + ANOVA of a design table")
     p.add_argument("table", metavar="TABLE.csv")

@@ -151,5 +151,9 @@ def cmd_batch(args) -> int:
     written = _write_batch_table(out, records)
     failed = sum(1 for r in records if not r["ok"])
     cached = sum(1 for r in records if r["cached"])
+    if args.json:
+        print(json.dumps({"runs": len(records), "cached": cached, "failed": failed,
+                          "written": [str(w) for w in written], "rows": records}))
+        return EXIT_OK if not failed else EXIT_RUN_FAILED
     print(f"{len(records)} runs ({cached} cached, {failed} failed) -> {', '.join(str(w) for w in written)}")
     return EXIT_OK if not failed else EXIT_RUN_FAILED

@@ -7,28 +7,48 @@ from pathlib import Path
 
 from ..core.fileio import atomic_write, output_folder
 from ..errors import Problem, StudyInvalid
-from .common import EXIT_OK, EXIT_RUN_FAILED, overrides, positive_seconds, say_overrides, units_of
+from .common import EXIT_INVALID, EXIT_OK, EXIT_RUN_FAILED, overrides, positive_seconds, say_overrides, units_of
+
+
+def _validation(study) -> dict:
+    """What validate reports on a valid study, as data (the text and the JSON are both made from it)."""
+    from ..scaffold import set_in_file, unread_parameters
+    warnings = [f"{name}: placeholder: replace with your measurement (value, std, n)" for name in study.placeholders()]
+    warnings += [f"parameters.{name}: no test of this study reads it (rendering each test with it changed leaves "
+                 "every file as it was)" for name in unread_parameters(study, set_in_file(study))]
+    return {"file": str(study.file), "valid": True,
+            "model": {"contact_law": study.model.contact_law, "effects": list(study.model.effects)},
+            "parameters": sorted(study.parameters),
+            "calibrated": [n for n, s in study.parameters.items() if s.calibrated],
+            "tests": [{"name": t.name, "geometry": t.geometry, "solver": t.solver,
+                       "measurements": sorted(t.measurements), "replicates": t.replicates}
+                      for t in study.tests.values()],
+            "warnings": warnings}
 
 
 def cmd_validate(args) -> int:
     from ..study import load
     say_overrides(args)
-    study = load(args.study)
-    print(f"{study.file}: valid")
-    print(f"  model: {study.model.contact_law} + [{', '.join(study.model.effects) or 'no effects'}]")
-    calibrated = [n for n, s in study.parameters.items() if s.calibrated]
-    print(f"  parameters: {len(study.parameters)} ({len(calibrated)} with a calibration range: "
-          f"{', '.join(calibrated) or 'none'})")
-    for test in study.tests.values():
-        print(f"  test {test.name}: {test.geometry} on {test.solver}, "
-              f"{len(test.measurements)} measurement(s), {test.replicates} replicate(s)")
-    for name in study.placeholders():
-        print(f"warning: {study.file}: {name}: placeholder: replace with your measurement (value, std, n)",
-              file=sys.stderr)
-    from ..scaffold import set_in_file, unread_parameters
-    for name in unread_parameters(study, set_in_file(study)):
-        print(f"warning: {study.file}: parameters.{name}: no test of this study reads it (rendering each test "
-              "with it changed leaves every file as it was)", file=sys.stderr)
+    try:
+        study = load(args.study)
+    except StudyInvalid as exc:
+        if not args.json:
+            raise
+        print(json.dumps({"file": args.study, "valid": False, "problems": [str(p) for p in exc.problems]}))
+        return EXIT_INVALID
+    v = _validation(study)
+    if args.json:
+        print(json.dumps(v))
+        return EXIT_OK
+    print(f"{v['file']}: valid")
+    print(f"  model: {v['model']['contact_law']} + [{', '.join(v['model']['effects']) or 'no effects'}]")
+    print(f"  parameters: {len(v['parameters'])} ({len(v['calibrated'])} with a calibration range: "
+          f"{', '.join(v['calibrated']) or 'none'})")
+    for t in v["tests"]:
+        print(f"  test {t['name']}: {t['geometry']} on {t['solver']}, "
+              f"{len(t['measurements'])} measurement(s), {t['replicates']} replicate(s)")
+    for warning in v["warnings"]:
+        print(f"warning: {v['file']}: {warning}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -42,6 +62,12 @@ def cmd_render(args) -> int:
     out = output_folder(Path(args.out)) if args.out else output_folder(study.folder, "rendered", args.test)
     for name, text in {**files, "spec.json": json.dumps(spec.to_json(), indent=2)}.items():
         atomic_write(out / name, text)
+    if args.json:
+        from ..core.spec import run_key
+        from ..runs.runner import solver_version
+        print(json.dumps({"test": args.test, "key": run_key(files, solver_version(spec)), "folder": str(out),
+                          "files": [str(out / name) for name in files], "spec": str(out / "spec.json")}))
+        return EXIT_OK
     for name in files:
         print(out / name)
     return EXIT_OK
@@ -108,36 +134,66 @@ def cmd_init(args) -> int:
     return EXIT_OK
 
 
-def cmd_geometries(args) -> int:
+def _geometries() -> list[dict]:
     from ..geometries import GEOMETRIES
     from ..solvers import solvers_running
-    for g in GEOMETRIES.values():
-        print(f"{g.name}  [{', '.join(solvers_running('geometries', g.name))}]  {g.description}")
-        if g.required_effects:
-            print(f"  needs effects: {', '.join(g.required_effects)}")
+    return [{"name": g.name, "solvers": solvers_running("geometries", g.name), "description": g.description,
+             "required_effects": list(g.required_effects),
+             "conditions": [{"name": c.name, "default": c.default, "unit": c.unit, "description": c.description,
+                             **({"choices": list(c.choices)} if c.choices else {})} for c in g.conditions],
+             "tiny_conditions": dict(g.tiny_conditions),
+             "responses": [{"name": o.name, "unit": o.unit, "curve": o.curve, "description": o.description}
+                           for o in g.observables]} for g in GEOMETRIES.values()]
+
+
+def cmd_geometries(args) -> int:
+    geometries = _geometries()
+    if args.json:
+        print(json.dumps(geometries, default=str))
+        return EXIT_OK
+    for g in geometries:
+        print(f"{g['name']}  [{', '.join(g['solvers'])}]  {g['description']}")
+        if g["required_effects"]:
+            print(f"  needs effects: {', '.join(g['required_effects'])}")
         print("  conditions:")
-        for c in g.conditions:
-            print(f"    {c.name:28s} default {c.default!s:>10} {c.unit:5s} {c.description}")
-        if g.tiny_conditions:
-            print("  tiny (test-suite) size: " + ", ".join(f"{k} = {v}" for k, v in g.tiny_conditions.items()))
+        for c in g["conditions"]:
+            print(f"    {c['name']:28s} default {c['default']!s:>10} {c['unit']:5s} {c['description']}")
+        if g["tiny_conditions"]:
+            print("  tiny (test-suite) size: " + ", ".join(f"{k} = {v}" for k, v in g["tiny_conditions"].items()))
         print("  responses:")
-        for o in g.observables:
-            print(f"    {o.name:28s} {o.unit:5s} {'(curve) ' if o.curve else ''}{o.description}")
+        for o in g["responses"]:
+            print(f"    {o['name']:28s} {o['unit']:5s} {'(curve) ' if o['curve'] else ''}{o['description']}")
     return EXIT_OK
 
 
-def cmd_effects(args) -> int:
+def _effects() -> dict:
     from ..model import CONTACT_LAWS, EFFECTS
     from ..solvers import solvers_running
+    return {"contact_laws": [{"name": law.name, "solvers": solvers_running("contact_laws", law.name),
+                              "description": law.description,
+                              "parameters": [{"name": p.name, "unit": p.unit, "default": p.default,
+                                              "bounds": p.bounds_text()} for p in law.parameters]}
+                             for law in CONTACT_LAWS.values()],
+            "effects": [{"name": e.name, "solvers": solvers_running("effects", e.name), "physics": e.physics,
+                         "parameters": [{"name": p.name, "unit": p.unit, "off": e.off_values[p.name],
+                                         "default_range": list(p.default_range)} for p in e.parameters]}
+                        for e in EFFECTS.values()]}
+
+
+def cmd_effects(args) -> int:
+    catalogue = _effects()
+    if args.json:
+        print(json.dumps(catalogue))
+        return EXIT_OK
     print("contact laws:")
-    for law in CONTACT_LAWS.values():
-        print(f"  {law.name}  [{', '.join(solvers_running('contact_laws', law.name))}]  {law.description}")
-        for p in law.parameters:
-            print(f"    {p.name:30s} {p.unit:6s} default {p.default:<8g} bounds {p.bounds_text()}")
+    for law in catalogue["contact_laws"]:
+        print(f"  {law['name']}  [{', '.join(law['solvers'])}]  {law['description']}")
+        for p in law["parameters"]:
+            print(f"    {p['name']:30s} {p['unit']:6s} default {p['default']:<8g} bounds {p['bounds']}")
     print("effects:")
-    for e in EFFECTS.values():
-        print(f"  {e.name}  [{', '.join(solvers_running('effects', e.name))}]  {e.physics}")
-        for p in e.parameters:
-            print(f"    {p.name:30s} {p.unit:6s} off = {e.off_values[p.name]:g}, default range "
-                  f"{p.default_range[0]:g}-{p.default_range[1]:g}")
+    for e in catalogue["effects"]:
+        print(f"  {e['name']}  [{', '.join(e['solvers'])}]  {e['physics']}")
+        for p in e["parameters"]:
+            low, high = p["default_range"]
+            print(f"    {p['name']:30s} {p['unit']:6s} off = {p['off']:g}, default range {low:g}-{high:g}")
     return EXIT_OK
