@@ -165,6 +165,11 @@ def test_report_of_an_uncalibrated_heap_compares_it_and_renders_the_heap(tmp_pat
 
     again = json.loads(demcal("report", str(study), "--json", "--quiet", check=True).stdout)
     assert again["solver_runs"] == 0 and again["notes"] == [], again
+    # --no-runs runs nothing, and the heap's render comes from the comparison's runs in the store
+    stored = json.loads(demcal("report", str(study), "--no-runs", "--json", "--quiet", check=True).stdout)
+    assert stored["solver_runs"] == 0 and set(stored["figures"]) == set(out["figures"]), stored
+    page = (folder / "report.html").read_text()
+    assert "by demcal" in page and "liggghts LIGGGHTS" in page and "the study is not in a git repository" in page
     # an edited test makes other runs: the comparison on disk no longer holds and is made again
     toml = study / "study.toml"
     toml.write_text(toml.read_text().replace("lift_speed_m_s = 0.05", "lift_speed_m_s = 0.08"))

@@ -51,3 +51,15 @@ def test_parameter_importances_are_reproducible_and_rank_what_matters():
     assert all(np.array_equal(first[k], again[k]) for k in first)  # the same figure on every report
     assert first["matters"].min() > 0.9 > 0.1 > first["barely"].max()
     assert np.allclose(first["matters"] + first["barely"], 1.0)
+
+
+def test_a_calibrated_value_outside_its_range_is_flagged():
+    from types import SimpleNamespace as NS
+    study = NS(parameters={"friction_pp": NS(low=0.2, high=0.8, calibrated=True),
+                           "friction_pw": NS(low=0.1, high=0.5, calibrated=True),
+                           "restitution_pp": NS(calibrated=False)},
+               model=NS(parameter_defs={"friction_pp": NS(unit="1"), "friction_pw": NS(unit="1"),
+                                        "restitution_pp": NS(unit="1")}))
+    frame = tables.parameters_table({"parameters": {"friction_pp": 0.95, "friction_pw": 0.3, "restitution_pp": 0.5}},
+                                    study)
+    assert list(frame["in range"]) == ["OUTSIDE the range", "yes", ""]

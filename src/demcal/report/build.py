@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import html
 import shutil
+import subprocess
+from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
@@ -142,6 +144,31 @@ def _final_states_section(w: _Writer, record: StudyRecord, study: Study, folder:
     return s
 
 
+def _study_commit(folder: Path) -> str:
+    """The git commit the study folder is at, and whether it has changes not committed."""
+    try:
+        head = subprocess.run(["git", "-C", str(folder), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        if head.returncode != 0:
+            return "the study is not in a git repository"
+        dirty = subprocess.run(["git", "-C", str(folder), "status", "--porcelain", "--", "study.toml"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        return "the study's commit is unknown (git did not answer)"
+    return f"study.toml at commit {head.stdout.strip()}" + (" with changes not committed" if dirty else "")
+
+
+def stamp(study: Study) -> str:
+    """When and by what the page was made: the date, demcal's version, each solver's the study uses, the
+    study's commit."""
+    from .. import __version__
+    from ..solvers import SOLVERS
+    made = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    solvers = sorted({t.solver for t in study.tests.values()})
+    versions = ", ".join(f"{name} {SOLVERS[name].version()}" for name in solvers)
+    return f"made {made} by demcal {__version__}; {versions}; {_study_commit(study.folder)}"
+
+
 def write_report(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> dict:
     record = collect(study, runs=runs, workers=workers, quiet=quiet)
     folder = output_folder(study.outputs, REPORT_DIR)
@@ -159,6 +186,7 @@ def write_report(study: Study, runs: bool = True, workers: int | None = None, qu
                      "tests: " + html.escape(", ".join(f"{t.name} ({t.geometry}, {t.solver})"
                                                        for t in study.tests.values())),
                      f"solver runs started for this report: {record.solver_runs} (the rest came from the store)"]
+    summary_lines.append(html.escape(stamp(study)))
     summary_lines += [html.escape(note) for note in record.notes]
     page = folder / "report.html"
     atomic_write(page, page_html(f"demcal report: {study.name}", summary_lines, sections))

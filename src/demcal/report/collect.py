@@ -3,7 +3,8 @@ the runs behind it, the calibration outputs of the current version and the diagn
 
 Solver runs: the comparison of a version that has none on disk, or whose runs are no longer the
 study's (compare.json keeps their keys), is made now, through the store (every run the calibration or
-an earlier comparison made is reused; `runs=False` reads only what is on disk)."""
+an earlier comparison made is reused; `runs=False` reads only what is on disk: the written comparisons,
+and the runs behind them when the store still holds them, for the curves and the 3-D renders)."""
 from __future__ import annotations
 
 import json
@@ -67,6 +68,21 @@ class StudyRecord:
         return (self.study.calibration.method if self.study.calibration else "") or ""
 
 
+def _stored_runs(study: Study, comparison: dict | None) -> dict[str, list[RunResult]]:
+    """The runs behind a written comparison, from the store (nothing is run: `runs=False`): test -> runs in
+    seed order, only when every one of them is there and they are the runs the comparison was made from."""
+    from ..runs.runner import spec_key
+    if not comparison or "run_keys" not in comparison:
+        return {}
+    out: dict[str, list[RunResult]] = {}
+    for test in study.tests:
+        keys = [spec_key(study.spec(test, comparison["parameters"], seed), study.folder)
+                for seed in comparison.get("seeds", [])]
+        out[test] = [r for r in map(study.store.finished, keys) if r is not None]
+    keys = sorted(r.key for got in out.values() for r in got)
+    return out if keys == comparison["run_keys"] else {}
+
+
 def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: bool = False) -> StudyRecord:
     evaluator = Evaluator(workers, quiet, limit_failures=False)
     versions, notes = [], []
@@ -75,7 +91,8 @@ def collect(study: Study, runs: bool = True, workers: int | None = None, quiet: 
         version_study = study if number == newest else load_version(study.folder, number)
         path = version_study.outputs / "diagnosis" / "compare.json"
         if not runs:
-            versions.append(Version(number, version_study, _json(path)))
+            comparison = _json(path)
+            versions.append(Version(number, version_study, comparison, _stored_runs(version_study, comparison)))
             continue
         # the z-scores must belong to the runs drawn: a comparison whose runs changed is made again
         comparison, version_runs, why = current_comparison(version_study, evaluator, label=f"report v{number}")

@@ -36,8 +36,12 @@ def parameters_table(summary: dict, study) -> pd.DataFrame | None:
     for name, value in values.items():
         s = study.parameters.get(name)
         unit = study.model.parameter_defs[name].unit if name in study.model.parameter_defs else ""
+        calibrated = s is not None and s.calibrated
+        # steepest ascent may leave the screening box, as the papers' did: the page must say so
+        outside = calibrated and not (min(s.low, s.high) <= value <= max(s.low, s.high))
         rows.append({"parameter": name, "unit": unit, "value": value,
-                     "range": f"{s.low:g} – {s.high:g}" if s is not None and s.calibrated else "fixed"})
+                     "range": f"{s.low:g} – {s.high:g}" if calibrated else "fixed",
+                     "in range": ("OUTSIDE the range" if outside else "yes") if calibrated else ""})
     return pd.DataFrame(rows)
 
 
