@@ -63,3 +63,13 @@ def test_a_calibrated_value_outside_its_range_is_flagged():
     frame = tables.parameters_table({"parameters": {"friction_pp": 0.95, "friction_pw": 0.3, "restitution_pp": 0.5}},
                                     study)
     assert list(frame["in range"]) == ["OUTSIDE the range", "yes", ""]
+
+
+def test_response_surface_pairs_significant_interactions_first_then_the_largest_main_effects():
+    from demcal.report.calibration_figures import rsm_pairs
+    anova = {"terms": [{"term": "a", "ss": 5.0, "p": 0.01}, {"term": "b", "ss": 10.0, "p": 0.001},
+                       {"term": "c", "ss": 1.0, "p": 0.3}, {"term": "a*c", "ss": 2.0, "p": 0.01},
+                       {"term": "b*c", "ss": 0.1, "p": 0.2}, {"term": "a*b", "ss": 0.5, "p": 0.04}]}
+    assert rsm_pairs(anova, ["a", "b", "c"]) == [("a", "c"), ("a", "b"), ("b", "c")]
+    anova["terms"] = [t for t in anova["terms"] if "*" not in t["term"]]
+    assert rsm_pairs(anova, ["a", "b", "c"]) == [("a", "b"), ("b", "c"), ("a", "c")]

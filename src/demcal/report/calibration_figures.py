@@ -98,56 +98,96 @@ def _actual_axis(design: pd.DataFrame, factor: str):
     return lambda c: np.interp(c, pairs[f"{factor}_coded"], pairs[factor])
 
 
+def rsm_pairs(anova: dict, factors: list[str]) -> list[tuple[str, str]]:
+    """Every factor pair in the order the page shows them: pairs with a significant interaction (p < 0.05,
+    most significant first), then the pairs of the largest main effects (by their sum of squares); each
+    pair's factors in the design's order (its figure's name does not depend on the ranking)."""
+    terms = {t["term"]: t for t in anova.get("terms", [])}
+
+    def interaction(a: str, b: str) -> dict:
+        return terms.get(f"{a}*{b}") or terms.get(f"{b}*{a}") or {}
+
+    significant = sorted((interaction(a, b)["p"], (a, b)) for i, a in enumerate(factors) for b in factors[i + 1:]
+                         if (interaction(a, b).get("p") is not None and interaction(a, b)["p"] < 0.05))
+    by_main = sorted(factors, key=lambda f: -float(terms.get(f, {}).get("ss") or 0.0))
+    first = [pair for _, pair in significant]
+    rest = [tuple(sorted((a, b), key=factors.index)) for i, a in enumerate(by_main) for b in by_main[i + 1:]]
+    return first + [pair for pair in rest if pair not in first]  # each pair in the design's factor order
+
+
+def _fixed_at_solution(design: pd.DataFrame, factors: list[str], pair: tuple[str, str], solution: dict,
+                       shape) -> dict[str, np.ndarray]:
+    coded = {}
+    for f in factors:
+        if f not in pair:
+            levels = design[[f"{f}_coded", f]].drop_duplicates().sort_values(f)
+            at = np.interp(solution.get(f, levels[f].median()), levels[f], levels[f"{f}_coded"])
+            coded[f] = np.full(shape, at)
+    return coded
+
+
 def rsm_figures(record: StudyRecord, folder: Path, max_pairs: int = 3) -> list[Figure]:
-    """Response-surface contour and 3-D surface per target and factor pair (others at the solution)."""
+    """Response-surface contour and 3-D surface per target, for the pairs that matter (`rsm_pairs`), the
+    other factors at the solution, both in actual units; a pair over which the fitted response does not
+    change is left out (a flat plot says nothing and its colour bar only shows rounding)."""
     design = record.table("rsm_design")
     anovas = record.anovas("rsm")
     if design is None or not anovas:
         return []
     factors = [c[:-6] for c in design.columns if c.endswith("_coded")]
     solution = (record.summary or {}).get("parameters", {})
+    units = {f: record.study.model.parameter_defs[f].unit for f in factors if f in record.study.model.parameter_defs}
     out = []
-    grid = np.linspace(-1, 1, 41)
+    A, B = np.meshgrid(np.linspace(-1, 1, 41), np.linspace(-1, 1, 41))
     for target, anova in anovas.items():
         test, observable = target.split(".", 1)
         m = record.study.tests[test].measurements.get(observable)
-        pairs = [(a, b) for i, a in enumerate(factors) for b in factors[i + 1:]][:max_pairs]
-        for a, b in pairs:
-            A, B = np.meshgrid(grid, grid)
-            coded = {}
-            for f in factors:
-                if f in (a, b):
-                    continue
-                pairs_f = design[[f"{f}_coded", f]].drop_duplicates().sort_values(f)
-                at = np.interp(solution.get(f, pairs_f[f].median()), pairs_f[f], pairs_f[f"{f}_coded"])
-                coded[f] = np.full(A.shape, at)
-            coded[a], coded[b] = A, B
-            Z = _rsm_predict(anova, coded)
-            xa, xb = _actual_axis(design, a), _actual_axis(design, b)
-            fig = plt.figure(figsize=(11, 4.4))
-            ax = fig.add_subplot(1, 2, 1)
-            cs = ax.contourf(xa(A), xb(B), Z, levels=14, cmap="viridis")
-            fig.colorbar(cs, ax=ax, label=target)
-            if m is not None and hasattr(m, "value") and Z.min() < m.value < Z.max():
-                ax.contour(xa(A), xb(B), Z, levels=[m.value], colors="r", linewidths=2)
-            ax.scatter(design[a], design[b], c="w", edgecolors="k", s=25, label="design runs")
-            if a in solution and b in solution:
-                ax.plot(solution[a], solution[b], "r*", ms=14, label="solution")
-            ax.set_xlabel(a)
-            ax.set_ylabel(b)
-            ax.legend(fontsize=7, loc="upper right")
-            ax.set_title("contour (red: the measured value)", fontsize=9)
-            ax3 = fig.add_subplot(1, 2, 2, projection="3d")
-            ax3.plot_surface(A, B, Z, cmap="viridis", edgecolor="none", alpha=0.9)
-            ax3.set_xlabel(f"{short(a, 18)} (coded)", fontsize=7)
-            ax3.set_ylabel(f"{short(b, 18)} (coded)", fontsize=7)
-            ax3.set_zlabel(short(observable, 18), fontsize=7)
-            ax3.set_title("response surface", fontsize=9)
-            out.append(save(fig, folder, Figure(
-                "response surface", f"rsm_{slug(target)}_{slug(a)}_{slug(b)}", f"Response surface: {target}",
-                f"The fitted second-order model of {target} over {a} and {b}, the other factors at the solution: "
-                "contour with the design runs and the solution, and the 3-D surface (as the papers' figures).")))
+        shown = 0
+        for a, b in rsm_pairs(anova, factors):
+            if shown == max_pairs:
+                break
+            Z = _rsm_predict(anova, {**_fixed_at_solution(design, factors, (a, b), solution, A.shape), a: A, b: B})
+            if np.ptp(Z) <= 1e-9 * max(1.0, float(np.max(np.abs(Z)))):
+                continue
+            shown += 1
+            out.append(_rsm_figure(folder, design, target, observable, m, solution, (a, b), units, A, B, Z))
     return out
+
+
+def _rsm_figure(folder, design, target, observable, m, solution, pair, units, A, B, Z) -> Figure:
+    a, b = pair
+    xa, xb = _actual_axis(design, a)(A), _actual_axis(design, b)(B)
+    label = {f: f"{short(f, 22)} ({units.get(f, '')})" for f in pair}
+    fig = plt.figure(figsize=(11, 4.4))
+    ax = fig.add_subplot(1, 2, 1)
+    cs = ax.contourf(xa, xb, Z, levels=14, cmap="viridis")
+    bar = fig.colorbar(cs, ax=ax, label=target)
+    bar.formatter.set_useOffset(False)
+    bar.update_ticks()
+    if m is not None and hasattr(m, "value") and Z.min() < m.value < Z.max():
+        ax.contour(xa, xb, Z, levels=[m.value], colors="r", linewidths=2)
+    ax.scatter(design[a], design[b], c="w", edgecolors="k", s=25, label="design runs")
+    if a in solution and b in solution:
+        ax.plot(solution[a], solution[b], "r*", ms=14, label="solution")
+    ax.set_xlabel(label[a])
+    ax.set_ylabel(label[b])
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("contour (red: the measured value)", fontsize=9)
+    ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+    ax3.plot_surface(xa, xb, Z, cmap="viridis", edgecolor="none", alpha=0.9)
+    ax3.set_xlabel(label[a], fontsize=7)
+    ax3.set_ylabel(label[b], fontsize=7)
+    ax3.set_zlabel(short(observable, 18), fontsize=7)
+    ax3.zaxis.get_major_formatter().set_useOffset(False)
+    for axis in (ax3.xaxis, ax3.yaxis):  # few ticks: an actual-unit axis in 1e7 Pa crowds its label
+        axis.set_major_locator(matplotlib.ticker.MaxNLocator(4))
+        axis.labelpad = 10
+    ax3.set_title("response surface", fontsize=9)
+    return save(fig, folder, Figure(
+        "response surface", f"rsm_{slug(target)}_{slug(a)}_{slug(b)}", f"Response surface: {target}",
+        f"The fitted second-order model of {target} over {a} and {b}, the other factors at the solution: "
+        "contour with the design runs and the solution, and the 3-D surface (as the papers' figures), in "
+        "actual units. Pairs with a significant interaction come first, then those of the largest main effects."))
 
 
 # --- optimisation ---------------------------------------------------------------------------------
