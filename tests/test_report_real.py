@@ -154,7 +154,9 @@ def test_report_of_an_uncalibrated_heap_compares_it_and_renders_the_heap(tmp_pat
     study = write_study(tmp_path / "heap", REPOSE_STUDY)
     out = json.loads(demcal("report", str(study), "--json", "--quiet", check=True).stdout)
     assert out["solver_runs"] == 3  # the comparison: three seeds at the range centres
-    assert {"zscores", "parity", "render_repose_v1"} <= set(out["figures"]), out["figures"]
+    # the heap profile is drawn although the study measured only the angle: every curve a test gives
+    assert {"zscores", "parity", "render_repose_v1", "curve_repose_surface_profile"} <= set(out["figures"]), \
+        out["figures"]
     folder = study / "report"
     assert non_background_fraction(folder / "render_repose_v1.png") > 0.02
     import pyvista as pv

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..core.fileio import atomic_write
+from ..geometries import GEOMETRIES
 from ..study import CurveMeasurement  # noqa: E402
 from .collect import StudyRecord  # noqa: E402
 
@@ -53,38 +54,51 @@ def short(name: str, width: int = 28) -> str:
 # --- comparison: curves, parity, z-scores ---------------------------------------------------------
 
 def curve_figures(record: StudyRecord, folder: Path) -> list[Figure]:
-    """Measured curve with its band against every version's simulated curves (one line per seed)."""
+    """Every curve each test gives (force-displacement, stress-strain, heap profile), measured or not: the
+    measured curve with its band when the study has one, and every version's simulated curves (one line
+    per seed)."""
     out = []
-    current = record.study
-    for test in current.tests.values():
-        for observable, m in test.measurements.items():
-            if not isinstance(m, CurveMeasurement):
+    for test in record.study.tests.values():
+        for observable in (o.name for o in GEOMETRIES[test.geometry].observables if o.curve):
+            m = test.measurements.get(observable)
+            m = m if isinstance(m, CurveMeasurement) else None
+            drawn = [(k, version, run) for k, version in enumerate(record.versions)
+                     for run in version.runs.get(test.name, []) if run.ok and run.responses.get(observable) is not None]
+            if m is None and not drawn:
                 continue
-            fig, ax = plt.subplots(figsize=(7, 4.2))
-            mx, my = np.asarray(m.x_values), np.asarray(m.y_values)
-            band = m.std if m.std is not None else 0.05 * float(np.max(np.abs(my)))
-            ax.fill_between(mx, my - band, my + band, color="0.8", label=f"measured ± {band:.3g}"
-                            + (" (5 % of peak, assumed)" if m.std is None else ""))
-            ax.plot(mx, my, color="k", lw=2, label="measured")
-            x_label, y_label = m.x, m.y
-            for k, version in enumerate(record.versions):
-                for i, run in enumerate(version.runs.get(test.name, [])):
-                    curve = run.responses.get(observable) if run.ok else None
-                    if curve is None:
-                        continue
-                    sx, sy = curve.arrays()
-                    ax.plot(sx, sy, color=COLOURS[k % len(COLOURS)], lw=1.2, alpha=0.85,
-                            label=f"{version.label}, seed {run.spec.seed}" if i == 0 else None)
-                    x_label, y_label = curve.x_name, curve.y_name
-            ax.set_xlabel(x_label)
-            ax.set_ylabel(y_label)
-            ax.set_title(f"{test.name}: {observable}")
-            ax.legend(fontsize=8)
-            out.append(save(fig, folder, Figure(
-                "comparison", f"curve_{slug(test.name)}_{slug(observable)}", f"{test.name}: {observable}",
-                f"Measured {observable} (black, grey band: its uncertainty) and the simulated curves of every "
-                f"model version at its calibrated parameters (one line per seed).")))
+            out.append(_curve_figure(folder, test.name, observable, m, drawn))
     return out
+
+
+def _curve_figure(folder: Path, test: str, observable: str, m, drawn: list) -> Figure:
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    x_label = y_label = ""
+    if m is not None:
+        mx, my = np.asarray(m.x_values), np.asarray(m.y_values)
+        band = m.std if m.std is not None else 0.05 * float(np.max(np.abs(my)))
+        ax.fill_between(mx, my - band, my + band, color="0.8", label=f"measured ± {band:.3g}"
+                        + (" (5 % of peak, assumed)" if m.std is None else ""))
+        ax.plot(mx, my, color="k", lw=2, label="measured")
+        x_label, y_label = m.x, m.y
+    labelled = set()
+    for k, version, run in drawn:
+        curve = run.responses[observable]
+        sx, sy = curve.arrays()
+        first = version.number not in labelled
+        labelled.add(version.number)
+        ax.plot(sx, sy, color=COLOURS[k % len(COLOURS)], lw=1.2, alpha=0.85,
+                label=f"{version.label}, seeds {', '.join(str(r.spec.seed) for _, v, r in drawn if v is version)}"
+                if first else None)
+        x_label, y_label = curve.x_name, curve.y_name
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.set_title(f"{test}: {observable}")
+    ax.legend(fontsize=8)
+    what = (f"Measured {observable} (black, grey band: its uncertainty) and the" if m is not None
+            else f"{observable} (not measured in this study): the")
+    return save(fig, folder, Figure(
+        "comparison", f"curve_{slug(test)}_{slug(observable)}", f"{test}: {observable}",
+        f"{what} simulated curves of every model version at its calibrated parameters (one line per seed)."))
 
 
 def _scalar_rows(version) -> list[dict]:
