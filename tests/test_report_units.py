@@ -73,3 +73,34 @@ def test_response_surface_pairs_significant_interactions_first_then_the_largest_
     assert rsm_pairs(anova, ["a", "b", "c"]) == [("a", "c"), ("a", "b"), ("b", "c")]
     anova["terms"] = [t for t in anova["terms"] if "*" not in t["term"]]
     assert rsm_pairs(anova, ["a", "b", "c"]) == [("a", "b"), ("b", "c"), ("a", "c")]
+
+
+def test_final_equations_in_coded_and_actual_factors_and_the_residual_diagnostics(tmp_path):
+    from types import SimpleNamespace as NS
+
+    import numpy as np
+
+    from demcal.report.calibration_figures import residual_figures
+    anova = {"response": "heap.angle_of_repose_deg",
+             "coefficients_coded": {"intercept": 25.0, "friction_pp": 3.0, "cohesion": 1e-16,
+                                    "friction_pp*cohesion": -0.5, "friction_pp^2": 0.25},
+             "coefficients_actual": {"intercept": 10.0, "friction_pp": 20.0, "cohesion": 0.0,
+                                     "friction_pp*cohesion": -1.0, "friction_pp^2": 2.0}}
+    study = NS(parameters={"friction_pp": NS(log=False), "cohesion": NS(log=True)})
+    coded, actual = tables.final_equations(anova, study)
+    assert coded == ("heap.angle_of_repose_deg = +25 +3*A -0.5*A*B +0.25*A^2   "
+                     "(coded factors: A = friction_pp, B = cohesion)")
+    assert actual == ("heap.angle_of_repose_deg = +10 +20*friction_pp -1*friction_pp*log10(cohesion) "
+                      "+2*friction_pp^2")
+    a, b = np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0])
+    a, b = a.ravel(), b.ravel()
+    noise = np.array([0.3, -0.2, 0.1, 0.0, -0.4, 0.2, 0.1, -0.1, 0.0])
+    design = pd.DataFrame({"friction_pp_coded": a, "cohesion_coded": b, "friction_pp": 0.5 + 0.2 * a,
+                           "cohesion": 10 ** (3 + b),
+                           "heap.angle_of_repose_deg": 25 + 3 * a - 0.5 * a * b + 0.25 * a**2 + noise})
+    record = NS(table=lambda name: design if name == "rsm_design" else None,
+                anovas=lambda stage: {"heap.angle_of_repose_deg": anova})
+    (figure,) = residual_figures(record, tmp_path)
+    assert figure.name == "residuals_heap_angle_of_repose_deg" and figure.path(tmp_path).stat().st_size > 5000
+    design["heap.angle_of_repose_deg"] -= noise  # an exact fit has nothing to diagnose
+    assert residual_figures(record, tmp_path) == []

@@ -107,6 +107,11 @@ def _surface_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
         w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
                 tb.anova_table(anova), "; ".join(anova.get("notes", [])))
         w.table(s, f"fit_rsm_{fg.slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
+        coded, actual = tb.final_equations(anova, record.study)
+        s.parts.append(f"<h3>Final equation, {html.escape(target)}</h3><p>In terms of coded factors: "
+                       f"<code>{html.escape(coded)}</code></p>"
+                       + (f"<p>In terms of actual factors: <code>{html.escape(actual)}</code></p>" if actual else ""))
+    w.figs(s, cf.residual_figures(record, folder))
     return s
 
 

@@ -115,6 +115,44 @@ def rsm_pairs(anova: dict, factors: list[str]) -> list[tuple[str, str]]:
     return first + [pair for pair in rest if pair not in first]  # each pair in the design's factor order
 
 
+def residual_figures(record: StudyRecord, folder: Path) -> list[Figure]:
+    """Per fitted response-surface model: the normal probability plot of its residuals at the design runs
+    and the residuals against the predicted values (Design-Expert's two first diagnostics)."""
+    design = record.table("rsm_design")
+    anovas = record.anovas("rsm")
+    if design is None or not anovas:
+        return []
+    factors = [c[:-6] for c in design.columns if c.endswith("_coded")]
+    out = []
+    for target, anova in anovas.items():
+        if target not in design:
+            continue
+        observed = design[target].to_numpy(dtype=float)
+        predicted = _rsm_predict(anova, {f: design[f"{f}_coded"].to_numpy(dtype=float) for f in factors})
+        residual = observed - predicted
+        ok = np.isfinite(residual)
+        if ok.sum() < 3 or np.ptp(residual[ok]) <= 1e-9 * max(1.0, float(np.max(np.abs(observed[ok])))):
+            continue  # an exact fit: nothing to diagnose
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+        (theoretical, ordered), (slope, intercept, _) = stats.probplot(residual[ok], dist="norm")
+        ax1.plot(theoretical, ordered, "o", color="tab:blue")
+        ax1.plot(theoretical, slope * theoretical + intercept, "-", color="tab:red", lw=1)
+        ax1.set_xlabel("normal quantile")
+        ax1.set_ylabel(f"residual ({short(target, 30)})")
+        ax1.set_title("normal probability plot", fontsize=9)
+        ax2.axhline(0.0, color="0.5", lw=1)
+        ax2.plot(predicted[ok], residual[ok], "o", color="tab:blue")
+        ax2.set_xlabel("predicted")
+        ax2.set_ylabel("residual")
+        ax2.set_title("residuals vs predicted", fontsize=9)
+        out.append(save(fig, folder, Figure(
+            "response surface", f"residuals_{slug(target)}", f"Residual diagnostics: {target}",
+            f"The response-surface model of {target} at its {int(ok.sum())} design runs: residuals on a line in "
+            "the normal probability plot, and without a pattern against the predicted values, are what the "
+            "ANOVA's F and p assume.")))
+    return out
+
+
 def _fixed_at_solution(design: pd.DataFrame, factors: list[str], pair: tuple[str, str], solution: dict,
                        shape) -> dict[str, np.ndarray]:
     coded = {}

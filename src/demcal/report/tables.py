@@ -101,3 +101,29 @@ def ladder_table(ladder: dict) -> pd.DataFrame:
                           "AIC": r["aic"], "BIC": r["bic"],
                           "solver runs": r["calibration_runs"] + r["compare_runs"] + r["diagnosis_runs"]}
                          for r in ladder["versions"]])
+
+
+def _equation(coefficients: dict, names: dict[str, str]) -> str:
+    """'+21.87 -1.631*B +3.216*B^2': Design-Expert's form, each term with its sign."""
+    parts = [f"{coefficients.get('intercept', 0.0):+.4g}"]
+    for term, c in coefficients.items():
+        if term == "intercept" or abs(c) < 1e-12 * max(1.0, abs(coefficients.get("intercept", 0.0))):
+            continue  # rounding noise of a term with no effect
+        shown = term
+        for factor in sorted(names, key=len, reverse=True):
+            shown = shown.replace(factor, names[factor])
+        parts.append(f"{c:+.4g}*{shown}")
+    return " ".join(parts)
+
+
+def final_equations(anova: dict, study) -> tuple[str, str]:
+    """The fitted model as Design-Expert prints it: in terms of coded factors (A, B, ... as listed) and of
+    actual factors (log10 of a log-scaled one)."""
+    coded, actual = anova.get("coefficients_coded", {}), anova.get("coefficients_actual", {})
+    factors = list(dict.fromkeys([part.removesuffix("^2") for t in coded if t != "intercept" for part in t.split("*")]))
+    letters = {f: chr(ord("A") + i) for i, f in enumerate(factors)}
+    key = ", ".join(f"{letters[f]} = {f}" for f in factors)
+    logs = {f: f"log10({f})" if getattr(study.parameters.get(f), "log", False) else f for f in factors}
+    response = anova.get("response", "response")
+    return (f"{response} = {_equation(coded, letters)}   (coded factors: {key})",
+            f"{response} = {_equation(actual, logs)}" if actual else "")
