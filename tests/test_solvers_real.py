@@ -188,6 +188,24 @@ def test_drop_test_solvers_agree(tmp_path):
     assert values["liggghts"] == pytest.approx(values["yade"], abs=0.01)
 
 
+@pytest.mark.parametrize("solver", ["liggghts", "yade"])
+def test_snapshots_make_a_paraview_time_series_and_leave_the_physics_alone(tmp_path, solver):
+    import pyvista as pv
+
+    from conftest import write_study
+    plain = write_study(tmp_path / "plain", DROP.replace('"liggghts"', f'"{solver}"'))
+    snap = write_study(tmp_path / "snap", DROP.replace('"liggghts"', f'"{solver}"') + "[tests.conditions]\nsnapshots = 500\n")
+    a, b = run(plain, "drop", {}), run(snap, "drop", {})
+    assert a.ok and b.ok, (a.failure, b.failure)
+    assert b.responses["restitution_velocity"] == pytest.approx(a.responses["restitution_velocity"], rel=1e-9)
+    assert not (a.run_dir / "snapshots.pvd").exists()
+    reader = pv.get_reader(str(b.run_dir / "snapshots.pvd"))
+    steps = list(reader.time_values)
+    assert len(steps) >= 3 and steps[:2] == [0.0, 500.0], steps
+    reader.set_active_time_value(steps[-1])
+    assert reader.read()[0].n_points == 1  # the one sphere, read back by ParaView's reader
+
+
 INCLINE = DROP.replace('name = "drop"\ngeometry = "drop_test"', 'name = "incline"\ngeometry = "inclined_plane"').replace(
     'contact_law = "hertz_mindlin"', 'contact_law = "hertz_mindlin"\neffects = ["rolling_resistance"]')
 

@@ -343,3 +343,11 @@ def test_the_bash_completion_completes_commands_and_their_options(tmp_path):
 
     assert complete("demcal dia") == ["diagnose"]
     assert "--candidates" in complete("demcal diagnose --c")
+
+
+@pytest.mark.parametrize("value,message", [("-1", "must be within [0, inf] steps"), ("1.5", "whole number"), ('"yes"', "")])
+def test_snapshots_must_be_a_whole_number_of_steps(tmp_path, value, message):
+    folder = write_study(tmp_path / "s", REPOSE_STUDY.replace("[tests.conditions]\n", f"[tests.conditions]\nsnapshots = {value}\n", 1))
+    with pytest.raises(StudyInvalid) as exc:
+        load(folder)
+    assert "conditions.snapshots" in str(exc.value) and message in str(exc.value), str(exc.value)

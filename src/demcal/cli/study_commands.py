@@ -140,7 +140,8 @@ def _geometries() -> list[dict]:
     return [{"name": g.name, "solvers": solvers_running("geometries", g.name), "description": g.description,
              "required_effects": list(g.required_effects),
              "conditions": [{"name": c.name, "default": c.default, "unit": c.unit, "description": c.description,
-                             **({"choices": list(c.choices)} if c.choices else {})} for c in g.conditions],
+                             **({"choices": list(c.choices)} if c.choices else {})}
+                            for c in g.accepted_conditions().values()],
              "tiny_conditions": dict(g.tiny_conditions),
              "responses": [{"name": o.name, "unit": o.unit, "curve": o.curve, "description": o.description}
                            for o in g.observables]} for g in GEOMETRIES.values()]

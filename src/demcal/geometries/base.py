@@ -66,6 +66,12 @@ class FinalState:
     caption: str
 
 
+# conditions every geometry takes; opt-in: absent from a test's conditions (and its run's files) unless set
+COMMON_CONDITIONS = (
+    Condition("snapshots", "steps", 0, "write the particles every N solver steps for ParaView "
+              "(RUN/snapshots.pvd, a time series of snapshot_STEP.vtk; 0: none)", lower=0, integer=True),
+)
+
 DENSE_PACKING = 0.64  # solid fraction of a random dense packing of spheres
 
 
@@ -98,7 +104,11 @@ class Geometry(ABC):
         return effect in self.moot_effects or (self.single_particle and EFFECTS[effect].between_particles_only)
 
     def condition(self, name: str) -> Condition:
-        return {c.name: c for c in self.conditions}[name]
+        return {c.name: c for c in self.conditions + COMMON_CONDITIONS}[name]
+
+    def accepted_conditions(self) -> dict[str, Condition]:
+        """Every condition a study may set for this geometry: its own and the common ones."""
+        return {c.name: c for c in self.conditions + COMMON_CONDITIONS}
 
     def defaults(self) -> dict[str, Any]:
         return {c.name: c.default for c in self.conditions}

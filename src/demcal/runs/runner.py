@@ -26,6 +26,7 @@ from ..geometries import GEOMETRIES, ResponseError
 from ..numbers import NotANumber
 from ..solvers import SOLVERS
 from ..solvers.base import tail
+from .snapshots import write_series
 from .store import CorruptRun, Store
 
 STDOUT, STDERR = "stdout.txt", "stderr.txt"
@@ -248,4 +249,5 @@ def _run(spec, store, timeout_s, key, version, adapter, geometry, files, finish)
     if bad:
         return finish(Failure(Reason.NON_FINITE_RESPONSE, f"non-finite values in {', '.join(bad)}"),
                       responses, wall)
+    write_series(run_dir)  # snapshots = N: one time series for ParaView
     return finish(None, responses, wall)

@@ -211,7 +211,7 @@ def parse_tests(ck: Checker, data: Any, model: Model | None) -> dict[str, TestDe
                 ck.add(field_, message, allowed)
         conditions = geometry.defaults()
         given = ck.table(table.get("conditions", {}), f"{where}.conditions") or {}
-        known = {c.name: c for c in geometry.conditions}
+        known = geometry.accepted_conditions()
         for key, value in given.items():
             at = f"{where}.conditions.{key}"
             if key not in known:
