@@ -298,7 +298,7 @@ def test_each_calibration_method_has_one_entry_and_one_engine(tmp_path):
     assert set(ENGINES) == set(METHODS)
     for name, engine in ENGINES.items():
         assert engine.settings is METHODS[name]
-        assert engine.config_key in ("", *METHODS[name].tables)
+        assert len(METHODS[name].tables) > 1 or set(METHODS[name].tables) == {name}  # cfg: the table named after it
     text = REPOSE_STUDY + '\n[calibration]\nmethod = "least_squares"\ntargets = ["repose.angle_of_repose_deg"]\n' \
         '[calibration.least_squares]\nmax_iterations = 0\n[calibration.optuna]\nsampler = "annealing"\n'
     problems = problems_for(tmp_path, text)

@@ -46,7 +46,6 @@ MIN_TRUST = 0.02
 @dataclass
 class LeastSquaresCalibration(CalibrationMethod):
     settings = LEAST_SQUARES
-    config_key = "least_squares"
     widen_on_scatter = True  # double the seeds at the first rejection when the runs scatter (module text)
 
     def __post_init__(self):

@@ -2,7 +2,7 @@
 
 A method's settings are declared at the study floor (study/methods.py: its entry, named by `settings`);
 its engine is listed once in calibrate/registry.py. A method is constructed from a validated study (and
-how many solver runs may run at once), reads its own sub-table of [calibration] (`config_key`), writes
+how many solver runs may run at once), reads its own sub-table of [calibration] (named after it, `cfg`), writes
 its tables to STUDY/calibration/ (of the current model version), and `run(until)` returns a summary with
 at least: `parameters` (every parameter's value), `calibrated` (the calibrated ones), `verification`
 (per target: measured, simulated, z, within_uncertainty) when until == "verify", `runs` (per stage:
@@ -26,11 +26,12 @@ class CalibrationMethod(ABC):
     quiet: bool = False
     notes: list[str] = field(default_factory=list)
     settings: ClassVar[MethodSettings]  # what it reads from [calibration] (study/methods.py)
-    config_key: ClassVar[str] = ""  # its own sub-table of [calibration], read into self.cfg
 
     def __post_init__(self):
         self.config = self.study.calibration
-        self.cfg = self.config.table(self.config_key) if self.config_key else {}
+        # a method with one sub-table of [calibration] names it after itself: read into self.cfg
+        name = self.settings.name
+        self.cfg = self.config.table(name) if name in self.settings.tables else {}
         self.out = self.study.outputs / "calibration"
 
     @abstractmethod

@@ -91,7 +91,6 @@ def open_storage(url: str):
 @dataclass
 class OptunaCalibration(CalibrationMethod):
     settings = OPTUNA
-    config_key = "optuna"
 
     def __post_init__(self):
         super().__post_init__()

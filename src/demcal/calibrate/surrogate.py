@@ -90,7 +90,6 @@ def search(model, measured: np.ndarray, std: np.ndarray, n_inputs: int, seed: in
 @dataclass
 class SurrogateCalibration(CalibrationMethod):
     settings = SURROGATE
-    config_key = "surrogate"
 
     def __post_init__(self):
         super().__post_init__()
