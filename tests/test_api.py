@@ -40,6 +40,16 @@ def test_loading_a_bad_study_raises_with_every_problem_before_anything_runs(tmp_
     assert not (folder / "runs").exists() or not any((folder / "runs").iterdir())
 
 
+def test_the_study_is_read_once_and_again_when_its_file_changes(tmp_path):
+    folder = write_study(tmp_path / "once", STUDY.replace("MEASURED", "0.5"))
+    study = demcal.load(folder)
+    first = study.definition()
+    assert study.definition() is first  # the same file: the same definition, not a third read
+    toml = folder / "study.toml"
+    toml.write_text(toml.read_text().replace("restitution_pp = 0.5", "restitution_pp = 0.55"))
+    assert study.definition() is not first and study.definition().parameters["restitution_pp"].fixed == 0.55
+
+
 def test_a_result_reads_as_its_dict_and_tabulates_its_records():
     r = Result("comparison", {"elements": [{"element": "a", "z": 1.0, "extra": 2}], "totals": {"chi2": 1.0}},
                "elements", ("element", "z"))

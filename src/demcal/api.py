@@ -88,15 +88,32 @@ class Study:
     """A study folder: its tests, and the commands of the command line as methods."""
 
     def __init__(self, path: str | Path):
-        from .study import load as load_study
         self.path = Path(path)
         self.folder = self.path.parent if self.path.suffix == ".toml" else self.path
-        load_study(self.path)  # every problem of the file now, before anything runs
+        self._read: tuple[tuple, object] | None = None
+        self.definition()  # every problem of the file now, before anything runs
+
+    def _files_read(self, study) -> tuple:
+        """What a definition was read from, as (path, mtime, size): the study file and its curve files."""
+        paths = [study.file] + sorted({m.file for t in study.tests.values() for m in t.measurements.values()
+                                       if getattr(m, "file", None) is not None})
+        return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) if p.exists() else (str(p), None, None)
+                     for p in paths)
 
     def definition(self):
-        """The validated study as demcal reads it now (demcal.study.Study)."""
+        """The validated study as demcal reads it now (demcal.study.Study): read again when its file or a
+        curve file it reads changed since the last call (an add_effect, an edit), else the same one."""
         from .study import load as load_study
-        return load_study(self.path)
+        if self._read is not None:
+            files, study = self._read
+            try:
+                if self._files_read(study) == files:
+                    return study
+            except OSError:
+                pass
+        study = load_study(self.path)
+        self._read = (self._files_read(study), study)
+        return study
 
     def _measured(self):
         """The study, refused while a measurement is still a placeholder of `demcal init`."""
