@@ -10,8 +10,8 @@ results as objects (`.to_json()` for the dict the CLI prints with --json, `.to_p
     study.diagnose().to_pandas()                         # candidate effects, ranked
     study.add_effect("cohesion"); study.calibrate(); study.ladder().to_pandas()
 
-The study is read again from its file at every call, so that a version made by `add_effect` (or an edit
-of study.toml) is what the next call uses. Bad input raises demcal.errors.DemcalError (StudyInvalid lists
+The study is read again when its file (or a curve file it reads) changed since the last call, so that a
+version made by `add_effect` (or an edit of study.toml) is what the next call uses. Bad input raises demcal.errors.DemcalError (StudyInvalid lists
 every problem), before any solver is started.
 """
 from __future__ import annotations
