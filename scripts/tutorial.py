@@ -35,13 +35,11 @@ STEPS = [
      "## 1. A study for the test\n\n`demcal init` writes a study for one geometry (`demcal init --list` shows "
      "them); the inclined plane runs on LIGGGHTS only, so no `--solver` is needed."),
     ("edit", ('sliding_onset_angle_deg = {value = "placeholder", std = "placeholder", n = 1}',
-              "sliding_onset_angle_deg = {value = 27.4, std = 0.5, n = 5}\n"
-              "rolling_onset_angle_deg = {value = 6.7, std = 0.5, n = 5}"),
-     "## 2. The measurements\n\nIn `beads/study.toml`, the measurement `init` left as a placeholder becomes "
-     "the laboratory's two:"),
-    ("edit", ('targets = ["inclined-plane.sliding_onset_angle_deg"]',
-              'targets = ["inclined-plane.sliding_onset_angle_deg", "inclined-plane.rolling_onset_angle_deg"]'),
-     "and both are targets of the calibration:"),
+              "sliding_onset_angle_deg = {value = 27.4, std = 0.5, n = 5}"),
+     "## 2. The measurements\n\nIn `beads/study.toml`, the two measurements `init` left as placeholders "
+     "(both are targets of the calibration it wrote) become the laboratory's:"),
+    ("edit", ('rolling_onset_angle_deg = {value = "placeholder", std = "placeholder", n = 1}',
+              "rolling_onset_angle_deg = {value = 6.7, std = 0.5, n = 5}"), ""),
     ("sh", "demcal validate beads",
      "The material (`[material]`), the plate (`[wall]`) and the procedure (`[tests.conditions]`) are "
      "`init`'s defaults here; for your own material, replace them too. Then check the file:"),

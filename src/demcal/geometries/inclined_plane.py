@@ -39,7 +39,7 @@ class InclinedPlane(Geometry):
         Observable("sliding_onset_angle_deg", "deg", "tilt at which the clump starts to slide (atan mu_pw)"),
         Observable("rolling_onset_angle_deg", "deg", "tilt at which the sphere starts to roll (atan mu_r)"),
     )
-    first_measurements = ("sliding_onset_angle_deg",)
+    first_measurements = ("sliding_onset_angle_deg", "rolling_onset_angle_deg")  # a tilting table gives both
     first_calibrated = ("friction_pw",)
     tiny_conditions = {"angle_step_deg": 0.5, "max_angle_deg": 40.0}
 
