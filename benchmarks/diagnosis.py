@@ -69,19 +69,20 @@ def one(case: Path, seed: int, commit: str) -> dict:
     truth = json.loads((case / "truth.json").read_text())
     folder = WORK / f"{case.name}-s{seed}"
     study_with_measurements(case, seed, folder)
-    start, runs = time.time(), 0
-    runs += runs_of(demcal("calibrate", str(folder)))
+    start, stages = time.time(), {}  # solver runs per step of the loop, in order
+    stages["calibrate"] = runs_of(demcal("calibrate", str(folder)))
     before = demcal("compare", str(folder), "--replicates", REPLICATES)
-    runs += runs_of(before)
+    stages["compare"] = runs_of(before)
     diagnosis = demcal("diagnose", str(folder), "--replicates", REPLICATES)
-    runs += runs_of(diagnosis)
+    stages["diagnose"] = runs_of(diagnosis)
     after = before
     if truth["effect"]:
         subprocess.run([str(Path(sys.executable).with_name("demcal")), "add-effect", str(folder), truth["effect"]],
                        check=True, capture_output=True)
-        runs += runs_of(demcal("calibrate", str(folder)))
+        stages["calibrate_after"] = runs_of(demcal("calibrate", str(folder)))
         after = demcal("compare", str(folder), "--replicates", REPLICATES)
-        runs += runs_of(after)
+        stages["compare_after"] = runs_of(after)
+    runs = sum(stages.values())
     ranked = [c["effect"] for c in diagnosis["candidates"]]
     first = diagnosis["candidates"][0] if diagnosis["candidates"] else {}
     return {"case": case.name, "seed": seed, "null": truth["effect"] is None, "truth": truth["effect"],
@@ -90,7 +91,8 @@ def one(case: Path, seed: int, commit: str) -> dict:
             "max_abs_z_before": before["totals"]["max_abs_z"], "max_abs_z_after": after["totals"]["max_abs_z"],
             "weighted_error_before": before["totals"]["weighted_error"],
             "weighted_error_after": after["totals"]["weighted_error"],
-            "diagnosis_runs": runs_of(diagnosis), "runs": runs, "wall_s": round(time.time() - start, 1),
+            "diagnosis_runs": runs_of(diagnosis), "runs": runs, "runs_by_step": stages,
+            "wall_s": round(time.time() - start, 1),
             "demcal_commit": commit}
 
 
