@@ -13,7 +13,7 @@ import tomlkit
 
 from .core.fileio import atomic_write, output_folder
 from .errors import DemcalError, Problem, StudyInvalid, did_you_mean
-from .geometries import GEOMETRIES
+from .geometries import COMMON_CONDITIONS, GEOMETRIES
 from .model import CONTACT_LAWS, Model
 from .runs.runner import render_files
 from .solvers import SOLVERS, solvers_running
@@ -140,6 +140,8 @@ def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) ->
     for c in geometry.conditions:
         conditions.add(c.name, c.default)
         conditions[c.name].comment(f"{c.unit}, {c.description}" if c.unit else c.description)
+    for c in COMMON_CONDITIONS:  # opt-in: shown, not set (setting one makes other runs)
+        conditions.add(tomlkit.comment(f"{c.name} = {c.default}  # {c.unit}, {c.description}"))
     test.add("conditions", conditions)
     measurements = tomlkit.table()
     measurements.comment("scalars { value, std, n }; curves { file = \"data/x.csv\", x = .., y = .. }")
