@@ -165,6 +165,7 @@ def test_a_calibration_its_own_refit_improves_is_not_converged(tmp_path):
     d = _case(tmp_path, [-6.0, -6.0], {"cohesion": (0.0, [-0.5, -0.5])}, {"cohesion": [[0, 0], [0, 0], [0, 0]]},
               baseline_refit=[0.2, -0.3])
     assert not d["baseline"]["converged"] and "not at a local optimum" in d["verdict"]
+    assert f"friction_pp start = {d['baseline']['recalibrated']['friction_pp']:.4g}" in d["verdict"], d["verdict"]
     assert d["verdict_kind"] == "nothing"
 
 

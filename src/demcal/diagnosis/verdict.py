@@ -217,7 +217,9 @@ def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: 
     if not baseline["converged"]:
         note = (f" The calibration was not at a local optimum: refitting its own parameters lowered chi2 from "
                 f"{baseline['chi2_now']:.3g} to {baseline['chi2_best']:.3g} (real runs); the candidates were judged "
-                f"against that refit. Run `demcal calibrate` again to continue it.")
+                f"against that refit. To go on from that refit, give each calibrated parameter its value as the "
+                f"start of its range ({', '.join(f'{k} start = {v:.4g}' for k, v in baseline['recalibrated'].items())}) "
+                "and run `demcal calibrate` again (it starts where the ranges say).")
     real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     wrong_trend = [c["effect"] for c in ranked if c["beyond_noise"] and not c["matches_trends"]]
     trend_note = (f" {', '.join(wrong_trend)} would lower the error but pushes the trend across conditions the "
