@@ -385,15 +385,19 @@ def test_a_separating_test_that_gives_the_same_value_at_both_refits_is_said_not_
     assert separates(np.array([0.5, 0.5]), np.array([9.0, 9.0]))
     assert separates(np.array([9.0, 9.2, 9.1]), np.array([12.0, 12.1, 11.9]))
 
-    def verdict(same: bool) -> str:
+    def verdict(same: bool, used: bool = False) -> str:
         values = {"rolling_onset_angle_deg": {"rolling_resistance": 0.5, "cohesion": 0.5 if same else 9.0,
                                               "unit": "deg", "separates": not same}}
         return tie_text({"verdict_template": "Cannot be told apart{separating}.", "indistinguishable": [
             {"effects": ["rolling_resistance", "cohesion"], "separating_tests": ["inclined_plane (...)"],
-             "predicted_difference": {"values": values, "runs": 4}}]})
+             "separating_used": [used], "predicted_difference": {"values": values, "runs": 4}}]})
 
     assert "would not separate them" in verdict(True)
     assert "would not separate them" not in verdict(False) and "0.5 vs 9 deg" in verdict(False)
+    assert "add inclined_plane" in verdict(False)
+    # a separating test the study already has is not one to add
+    assert "add inclined_plane" not in verdict(True, used=True) and "the study already has inclined_plane" in \
+        verdict(True, used=True)
 
 
 def test_the_refit_trust_region_follows_the_real_runs():

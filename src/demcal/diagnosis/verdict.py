@@ -208,6 +208,8 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
                         "moved_by_one_only": measured,
                         "separating": separating_geometries(study, best["effect"], other["effect"])})
             out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
+            used = {test.geometry for test in study.tests.values()}
+            out[-1]["separating_used"] = [name in used for name, _ in out[-1]["separating"]]
     return out
 
 
@@ -275,5 +277,8 @@ def tie_text(d: dict) -> str:
             shown = f": at the two refitted points it gives {shown} (real runs, {diff['runs']})"
         elif diff.get("failures"):
             shown = f" (its runs at the refitted points failed: {'; '.join(diff['failures'])})"
-        parts.append(f"add {t['separating_tests'][0]}{shown}")
+        # a test the study has already did not separate them on these measurements: say so, not "add"
+        already = t.get("separating_used", [False])[0]
+        parts.append(f"{'the study already has ' if already else 'add '}{t['separating_tests'][0]}{shown}"
+                     + ("; no other test in the library is declared to separate them" if already else ""))
     return template.replace("{separating}", "; " + "; ".join(parts))
