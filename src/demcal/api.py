@@ -97,8 +97,8 @@ class Study:
         """What a definition was read from, as (path, mtime, size): the study file and its curve files."""
         paths = [study.file] + sorted({m.file for t in study.tests.values() for m in t.measurements.values()
                                        if getattr(m, "file", None) is not None})
-        return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) if p.exists() else (str(p), None, None)
-                     for p in paths)
+        stats = [(p, p.stat() if p.exists() else None) for p in paths]
+        return tuple((str(p), s.st_mtime_ns if s else None, s.st_size if s else None) for p, s in stats)
 
     def definition(self):
         """The validated study as demcal reads it now (demcal.study.Study): read again when its file or a

@@ -191,6 +191,7 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
     if not leaders:
         return []
     best, out = leaders[0], []
+    used = {test.geometry for test in study.tests.values()}
     for other in ranked:
         if other is best or not (other["matches_trends"] and other["plausible"]):
             continue
@@ -208,7 +209,6 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
                         "moved_by_one_only": measured,
                         "separating": separating_geometries(study, best["effect"], other["effect"])})
             out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
-            used = {test.geometry for test in study.tests.values()}
             out[-1]["separating_used"] = [name in used for name, _ in out[-1]["separating"]]
     return out
 

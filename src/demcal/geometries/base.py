@@ -104,7 +104,7 @@ class Geometry(ABC):
         return effect in self.moot_effects or (self.single_particle and EFFECTS[effect].between_particles_only)
 
     def condition(self, name: str) -> Condition:
-        return {c.name: c for c in self.conditions + COMMON_CONDITIONS}[name]
+        return self.accepted_conditions()[name]
 
     def accepted_conditions(self) -> dict[str, Condition]:
         """Every condition a study may set for this geometry: its own and the common ones."""

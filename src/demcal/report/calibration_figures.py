@@ -107,8 +107,8 @@ def rsm_pairs(anova: dict, factors: list[str]) -> list[tuple[str, str]]:
     def interaction(a: str, b: str) -> dict:
         return terms.get(f"{a}*{b}") or terms.get(f"{b}*{a}") or {}
 
-    significant = sorted((interaction(a, b)["p"], (a, b)) for i, a in enumerate(factors) for b in factors[i + 1:]
-                         if (interaction(a, b).get("p") is not None and interaction(a, b)["p"] < 0.05))
+    pairs = [(a, b) for i, a in enumerate(factors) for b in factors[i + 1:]]
+    significant = sorted((p, pair) for pair in pairs if (p := interaction(*pair).get("p")) is not None and p < 0.05)
     by_main = sorted(factors, key=lambda f: -float(terms.get(f, {}).get("ss") or 0.0))
     first = [pair for _, pair in significant]
     rest = [tuple(sorted((a, b), key=factors.index)) for i, a in enumerate(by_main) for b in by_main[i + 1:]]

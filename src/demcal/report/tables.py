@@ -109,9 +109,8 @@ def _equation(coefficients: dict, names: dict[str, str]) -> str:
     for term, c in coefficients.items():
         if term == "intercept" or abs(c) < 1e-12 * max(1.0, abs(coefficients.get("intercept", 0.0))):
             continue  # rounding noise of a term with no effect
-        shown = term
-        for factor in sorted(names, key=len, reverse=True):
-            shown = shown.replace(factor, names[factor])
+        # factor by factor ("a*b", "a^2"): a name is never replaced inside another
+        shown = "*".join(names[f.removesuffix("^2")] + ("^2" if f.endswith("^2") else "") for f in term.split("*"))
         parts.append(f"{c:+.4g}*{shown}")
     return " ".join(parts)
 
