@@ -86,8 +86,7 @@ def unread_parameters(study, names: list[str] | None = None) -> list[str]:
 def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) -> tomlkit.TOMLDocument:
     geometry, law = GEOMETRIES[geometry_name], CONTACT_LAWS[law_name]
     model = Model(law.name, tuple(geometry.required_effects))
-    defs = model.parameter_defs
-    calibrated = [n for n in geometry.first_calibrated if n in defs] or list(law.parameter_names[:1])
+    calibrated = [n for n in geometry.first_calibrated if n in model.parameter_defs] or list(law.parameter_names[:1])
     scalars = [o for o in geometry.observables if not o.curve]
     measured = [o for o in scalars if o.name in geometry.first_measurements] or scalars[:1]
     doc = tomlkit.document()
@@ -101,26 +100,48 @@ def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) ->
     study["name"] = f"{geometry_name.replace('_', '-')}-study"
     study["description"] = "describe the material and the laboratory test"
     doc["study"] = study
+    doc["material"], doc["wall"] = _material(solver)
+    doc["model"] = _model(law, model)
+    doc["parameters"] = _parameters(model, calibrated, drop)
+    tests = tomlkit.aot()
+    tests.append(_test(geometry_name, solver, measured))
+    doc["tests"] = tests
+    cal = tomlkit.table()
+    cal.add("method", "least_squares")
+    cal["method"].comment("or " + "; or ".join(OTHER_METHODS))
+    cal.add("targets", [f"{geometry_name.replace('_', '-')}.{o.name}" for o in measured])
+    cal.add("replicates", 2)
+    cal["replicates"].comment("seeds per point (packings differ between seeds)")
+    doc["calibration"] = cal
+    return doc
+
+
+def _material(solver: str) -> tuple[tomlkit.items.Table, tomlkit.items.Table]:
     material = tomlkit.table()
     material.comment("the particles' intrinsic properties (fixed, not calibrated)")
     for key, value in MATERIALS[solver].items():
         material.add(key, value)
         material[key].comment(UNITS[key])
-    doc["material"] = material
     wall = tomlkit.table()
     wall.comment("the fixture's material (plates, cylinders, punches)")
     for key, value in WALL.items():
         wall.add(key, value)
-    doc["wall"] = wall
+    return material, wall
+
+
+def _model(law, model: Model) -> tomlkit.items.Table:
     m = tomlkit.table()
     m.add("contact_law", law.name)
     m["contact_law"].comment(law.description)
     m.add("effects", list(model.effects))
     m["effects"].comment("see `demcal effects`")
-    doc["model"] = m
+    return m
+
+
+def _parameters(model: Model, calibrated: list[str], drop: set[str]) -> tomlkit.items.Table:
     params = tomlkit.table()
     params.comment("a number fixes a parameter; { low = .., high = .. } calibrates it")
-    for p in defs.values():
+    for p in model.parameter_defs.values():
         if p.name in drop:
             continue
         if p.name in calibrated:
@@ -130,7 +151,11 @@ def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) ->
         else:
             params.add(p.name, p.default)
         params[p.name].comment(f"{p.unit}, {p.description}")
-    doc["parameters"] = params
+    return params
+
+
+def _test(geometry_name: str, solver: str, measured) -> tomlkit.items.Table:
+    geometry = GEOMETRIES[geometry_name]
     test = tomlkit.table()
     test.add("name", geometry_name.replace("_", "-"))
     test.add("geometry", geometry_name)
@@ -151,17 +176,7 @@ def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) ->
         measurements.add(o.name, entry)
         measurements[o.name].comment(f"{o.unit}: your mean, its standard deviation and the number of specimens")
     test.add("measurements", measurements)
-    tests = tomlkit.aot()
-    tests.append(test)
-    doc["tests"] = tests
-    cal = tomlkit.table()
-    cal.add("method", "least_squares")
-    cal["method"].comment("or " + "; or ".join(OTHER_METHODS))
-    cal.add("targets", [f"{test['name']}.{o.name}" for o in measured])
-    cal.add("replicates", 2)
-    cal["replicates"].comment("seeds per point (packings differ between seeds)")
-    doc["calibration"] = cal
-    return doc
+    return test
 
 
 def _trial(text: str, fill: bool = False):
