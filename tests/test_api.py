@@ -6,7 +6,7 @@ import json
 import pytest
 
 import demcal
-from demcal.api import Result
+from demcal.results import Result
 from demcal.errors import StudyInvalid
 
 from conftest import DROP_STUDY, demcal as demcal_cli, write_study
@@ -51,11 +51,11 @@ def test_the_study_is_read_once_and_again_when_its_file_changes(tmp_path):
 
 
 def test_a_result_reads_as_its_dict_and_tabulates_its_records():
-    r = Result("comparison", {"elements": [{"element": "a", "z": 1.0, "extra": 2}], "totals": {"chi2": 1.0}},
-               "elements", ("element", "z"))
-    assert r["totals"]["chi2"] == 1.0 and set(r) == {"elements", "totals"} and r.to_json() is r.data
+    r = Result.of("comparison", {"elements": [{"element": "a", "z": 1.0, "extra": 2}], "totals": {"chi2": 1.0}},
+                  "elements", ("element", "z"))
+    assert r["totals"]["chi2"] == 1.0 and set(r) == {"elements", "totals"} and r.to_json() == r.data
     assert list(r.to_pandas().columns) == ["element", "z"]
-    named = Result("calibration", {"calibrated": {"x": 0.5, "y": 0.7}}, "calibrated")
+    named = Result.of("calibration", {"calibrated": {"x": 0.5, "y": 0.7}}, "calibrated")
     assert named.to_pandas().to_dict("records") == [{"name": "x", "value": 0.5}, {"name": "y", "value": 0.7}]
 
 
@@ -84,6 +84,7 @@ def test_the_python_face_runs_calibrates_and_compares_as_the_command_line_does(t
     comparison = study.compare(replicates=2)
     table = comparison.to_pandas()
     assert list(table["element"]) == ["drop.restitution_velocity"]
+    assert comparison.elements[0].element == "drop.restitution_velocity" and not comparison.undeclared()
     assert abs(float(table["z"].iloc[0])) <= 2.0, table
     # the command line prints the same comparison, from the same stored runs
     cli = json.loads(demcal_cli("compare", str(folder), "--replicates", "2", "--json", "--quiet", check=True).stdout)

@@ -23,6 +23,8 @@ import json
 import pytest
 import tomlkit
 
+from demcal.results import Comparison, Diagnosis, Ladder, Report
+
 from conftest import REPO, demcal
 
 pytestmark = [pytest.mark.solver, pytest.mark.slow]
@@ -61,6 +63,7 @@ def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_fall
     assert max(abs(z) for z in z_before.values()) > 2, z_before
 
     diagnosis = run_json("diagnose", str(study), "--replicates", "2")
+    assert not Diagnosis.from_json(diagnosis).undeclared() and not Comparison.from_json(before).undeclared()
     ranked = [c["effect"] for c in diagnosis["candidates"]]
     assert len(ranked) >= 3, ranked
     first = diagnosis["candidates"][0]
@@ -84,6 +87,7 @@ def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_fall
     assert ratio >= 3, (before["totals"], after["totals"])
 
     ladder = run_json("ladder", str(study), "--replicates", "2")
+    assert not Ladder.from_json(ladder).undeclared()
     assert [v["effects"] for v in ladder["versions"]] == [[], ["cohesion"]]
     assert ladder["versions"][1]["weighted_error"] < ladder["versions"][0]["weighted_error"]
     print(f"z before {z_before}; ranking {ranked}; verdict {diagnosis['verdict']}; z after {z_after}; "
@@ -92,6 +96,7 @@ def test_hidden_cohesion_across_two_heap_sizes_is_found_added_and_the_error_fall
     # the report shows the diagnosis of v1 and the ladder, and both versions' z-scores; all from the store
     from browser import look_at
     report = run_json("report", str(study))
+    assert not Report.from_json(report).undeclared()
     assert {"zscores", "diagnosis_candidates", "ladder"} <= set(report["figures"]), report["figures"]
     assert {"ladder", "diagnosis_candidates", "comparison_v1", "comparison_v2"} <= set(report["tables"])
     seen = look_at(study / "report" / "report.html", tmp_path / "report-diagnosis.png", height_px=6000)

@@ -17,6 +17,7 @@ from demcal.diagnosis.refit import Evaluation, Hypothesis, correction, propose, 
 from demcal.evaluation.elements import Element, elements
 from demcal.evaluation.sensitivity import Sensitivity, Unknown, linear_fit
 from demcal.responses.curves import regions
+from demcal.results import EffectChange
 from demcal.study import load
 from demcal.versions import add_effect, archived
 
@@ -320,6 +321,7 @@ def test_add_effect_makes_a_new_version_and_keeps_the_old(tmp_path):
         '{"calibrated": {"friction_pp": 0.61}, "parameters": {}}')
     change = add_effect(folder, "rolling_resistance", ["rolling_friction_pw=0,0.2"])
     assert change["version"] == 2 and [p.name for p in archived(folder)] == ["v1"]
+    assert not EffectChange.from_json(change).undeclared()  # the record declares every field written
     assert (folder / "versions" / "v1" / "study.toml").read_text() == DEMO
     assert (folder / "versions" / "v1" / "calibration" / "summary.json").is_file()
     assert not (folder / "calibration").exists()

@@ -26,6 +26,7 @@ LAYERS = [
     ["calibrate", "diagnosis"],
     ["versions", "scaffold"],
     ["report"],
+    ["results"],  # the written contract of each command's result, read by the faces below
     ["api"],  # the Python face: the library calls the command line makes, results as objects
     ["cli", "__main__", "__init__"],
 ]

@@ -11,53 +11,20 @@ results as objects (`.to_json()` for the dict the CLI prints with --json, `.to_p
     study.add_effect("cohesion"); study.calibrate(); study.ladder().to_pandas()
 
 The study is read again when its file (or a curve file it reads) changed since the last call, so that a
-version made by `add_effect` (or an edit of study.toml) is what the next call uses. Bad input raises demcal.errors.DemcalError (StudyInvalid lists
-every problem), before any solver is started.
+version made by `add_effect` (or an edit of study.toml) is what the next call uses. Bad input raises
+demcal.errors.DemcalError (StudyInvalid lists every problem), before any solver is started. The results'
+fields are written down in demcal.results.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
 from .core.result import responses_to_json
 from .errors import DemcalError, Problem, StudyInvalid
-
-
-@dataclass(frozen=True)
-class Result(Mapping):
-    """A command's result: reads as the dict the CLI prints with --json (result["totals"]), and as a table."""
-    kind: str
-    data: dict
-    rows_key: str | None = None  # the list of records that to_pandas() tabulates
-    columns: tuple[str, ...] = ()  # the columns worth a first look (all columns when empty)
-
-    def __getitem__(self, key: str) -> Any:
-        return self.data[key]
-
-    def __iter__(self):
-        return iter(self.data)
-
-    def __len__(self) -> int:
-        return len(self.data)
-
-    def to_json(self) -> dict:
-        return self.data
-
-    def to_pandas(self) -> pd.DataFrame:
-        rows = self.data.get(self.rows_key, []) if self.rows_key else [self.data]
-        if isinstance(rows, Mapping):  # {name: record}: one row per name
-            rows = [{"name": name, **(value if isinstance(value, Mapping) else {"value": value})}
-                    for name, value in rows.items()]
-        frame = pd.DataFrame(rows)
-        keep = [c for c in self.columns if c in frame.columns]
-        return frame[keep] if keep else frame
-
-    def __repr__(self) -> str:
-        return f"<demcal {self.kind}: {', '.join(list(self.data)[:8])}{', …' if len(self.data) > 8 else ''}>"
+from .results import Comparison, Diagnosis, EffectChange, Ladder, Report, Result, Uncertainty
 
 
 @dataclass(frozen=True)
@@ -153,45 +120,40 @@ class Study:
             raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                         "targets = [\"test.observable\"], see README")])
         summary = ENGINES[study.calibration.method](study, workers=workers, quiet=quiet).run(until=stage)
-        return Result("calibration", summary, "calibrated")
+        return Result.of("calibration", summary, "calibrated")
 
-    def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+    def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Comparison:
         """Every test at the calibrated parameters: measured against simulated, z, trends."""
         from .diagnosis.compare import compare
-        return Result("comparison", compare(self._measured(), replicates, workers, quiet), "elements",
-                      ("element", "unit", "measured", "measured_std", "simulated", "simulated_std", "z"))
+        return Comparison.from_json(compare(self._measured(), replicates, workers, quiet))
 
     def diagnose(self, replicates: int = 3, candidates: list[str] | None = None, workers: int | None = None,
-                 quiet: bool = True) -> Result:
-        """The candidate effects ranked by real refits; result["verdict"] says what is missing."""
+                 quiet: bool = True) -> Diagnosis:
+        """The candidate effects ranked by real refits; result.verdict says what is missing."""
         from .diagnosis.diagnose import diagnose
-        return Result("diagnosis", diagnose(self._measured(), replicates, workers, quiet, candidates=candidates),
-                      "candidates", ("effect", "error_after", "chi2_after", "aic", "fraction_explained",
-                                     "beyond_noise", "matches_trends", "fixes"))
+        return Diagnosis.from_json(diagnose(self._measured(), replicates, workers, quiet, candidates=candidates))
 
-    def add_effect(self, effect: str, ranges: list[str] | None = None) -> Result:
+    def add_effect(self, effect: str, ranges: list[str] | None = None) -> EffectChange:
         """Switch `effect` on as a new model version (the previous one is archived)."""
         from .versions import add_effect
-        return Result("new version", add_effect(self.folder, effect, ranges or []), "parameters")
+        return EffectChange.from_json(add_effect(self.folder, effect, ranges or []))
 
-    def ladder(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+    def ladder(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Ladder:
         """Every model version with its errors, AIC/BIC and solver runs."""
         from .versions import ladder
         self._measured()
-        return Result("ladder", ladder(self.folder, replicates, workers, quiet), "versions",
-                      ("version", "effects", "weighted_error", "max_abs_z", "aic", "bic", "calibrated"))
+        return Ladder.from_json(ladder(self.folder, replicates, workers, quiet))
 
-    def uncertainty(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Result:
+    def uncertainty(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Uncertainty:
         """Standard deviations and correlations of the calibrated parameters."""
         from .calibrate.uncertainty import parameter_uncertainty
-        return Result("uncertainty", parameter_uncertainty(self._measured(), replicates, workers, quiet),
-                      "parameters")
+        return Uncertainty.from_json(parameter_uncertainty(self._measured(), replicates, workers, quiet))
 
-    def report(self, runs: bool = True, workers: int | None = None, quiet: bool = True) -> Result:
-        """The self-contained HTML report; result["report"] is its path."""
+    def report(self, runs: bool = True, workers: int | None = None, quiet: bool = True) -> Report:
+        """The self-contained HTML report; result.report is its path."""
         from .report import write_report
         study = self._measured() if runs else self.definition()  # without runs it only reads what is on disk
-        return Result("report", write_report(study, runs=runs, workers=workers, quiet=quiet))
+        return Report.from_json(write_report(study, runs=runs, workers=workers, quiet=quiet))
 
 
 def load(path: str | Path) -> Study:

@@ -56,13 +56,13 @@ def cmd_uncertainty(args) -> int:
     if args.json:
         print(json.dumps(result.to_json(), default=float))
         return EXIT_OK
-    print(f"parameter uncertainty of {study.name} (at {result['parameters_from']})")
-    names = list(result["parameters"])
-    for name, p in result["parameters"].items():
-        print(f"  {name:32s} {p['value']:12.5g} ± {p['std']:.3g}" + ("" if p["identified"] else
-                                                                   f"   NOT identified: {p['why']}"))
+    print(f"parameter uncertainty of {study.name} (at {result.parameters_from})")
+    names = list(result.parameters)
+    for name, p in result.parameters.items():
+        print(f"  {name:32s} {p.value:12.5g} ± {p.std:.3g}" + ("" if p.identified else
+                                                             f"   NOT identified: {p.why}"))
     if len(names) > 1:
-        print("  correlation: " + "; ".join(f"{a}/{b} {result['correlation'][a][b]:+.2f}"
+        print("  correlation: " + "; ".join(f"{a}/{b} {result.correlation[a][b]:+.2f}"
                                             for i, a in enumerate(names) for b in names[i + 1:]))
-    print(f"  runs: {result['runs']['runs']} ({result['runs']['started']} started now)")
+    print(f"  runs: {result.runs.runs} ({result.runs.started} started now)")
     return EXIT_OK
