@@ -6,7 +6,8 @@ import json
 import pytest
 
 import demcal
-from demcal.results import Result
+from demcal.calibrate.least_squares import LeastSquaresSummary
+from demcal.results import Ladder
 from demcal.errors import StudyInvalid
 
 from conftest import DROP_STUDY, demcal as demcal_cli, write_study
@@ -51,12 +52,20 @@ def test_the_study_is_read_once_and_again_when_its_file_changes(tmp_path):
 
 
 def test_a_result_reads_as_its_dict_and_tabulates_its_records():
-    r = Result.of("comparison", {"elements": [{"element": "a", "z": 1.0, "extra": 2}], "totals": {"chi2": 1.0}},
-                  "elements", ("element", "z"))
-    assert r["totals"]["chi2"] == 1.0 and set(r) == {"elements", "totals"} and r.to_json() == r.data
-    assert list(r.to_pandas().columns) == ["element", "z"]
-    named = Result.of("calibration", {"calibrated": {"x": 0.5, "y": 0.7}}, "calibrated")
+    row = {"version": 1, "effects": [], "calibrated": True, "calibrated_parameters": 1, "elements": 1, "chi2": 1.0,
+           "weighted_error": 1.0, "max_abs_z": 1.0, "aic": 3.0, "bic": 1.0, "z": {"a.b": 1.0},
+           "calibration_runs": 4, "compare_runs": 2, "diagnosis_runs": 0}
+    r = Ladder.from_json({"study": "s", "versions": [row]})
+    assert r["versions"][0]["chi2"] == 1.0 and set(r) == {"study", "versions"} and r.versions[0].aic == 3.0
+    assert list(r.to_pandas().columns) == list(Ladder.COLUMNS)
+    named = LeastSquaresSummary.from_json({
+        "study": "s", "targets": ["a.b"], "factors": ["x", "y"],
+        "runs": {"iterate": {"runs": 4, "started": 4, "failed": 0}}, "notes": [],
+        "calibrated": {"x": 0.5, "y": 0.7}, "parameters": {"x": 0.5, "y": 0.7}, "method": "least_squares",
+        "effects": [], "iterations": 1, "stopped": "every target within 1", "chi2": 0.1, "predicted_chi2_next": 0.0,
+        "jacobian_measurements": 1, "broyden_updates": 0})
     assert named.to_pandas().to_dict("records") == [{"name": "x", "value": 0.5}, {"name": "y", "value": 0.7}]
+    assert named.verification is None and "verification" not in named.to_json()  # absent until verify
 
 
 @pytest.mark.solver
@@ -78,7 +87,7 @@ def test_the_python_face_runs_calibrates_and_compares_as_the_command_line_does(t
     # the measurement the same model made at the hidden point: calibrate recovers it
     write_study(folder, STUDY.replace("MEASURED", f"{hidden:.6f}"))
     summary = study.calibrate()
-    assert summary["method"] == "least_squares"
+    assert summary["method"] == summary.method == "least_squares" and not summary.undeclared()
     found = summary.to_pandas().set_index("name")["value"]["restitution_pw"]
     assert found == pytest.approx(0.62, abs=0.03), summary["stopped"]
     comparison = study.compare(replicates=2)

@@ -67,6 +67,8 @@ def test_calibrate_recovers_hidden_point_and_reruns_from_cache(tmp_path):
     folder = write_study(tmp_path / "study", DROP_STUDY.replace("MEASURED", repr(measured)))
     first = demcal("calibrate", str(folder), "--json", check=True)
     summary = json.loads(first.stdout)
+    from demcal.calibrate.workflow import ChainSummary
+    assert not ChainSummary.from_json(summary).undeclared()  # its record declares every field written
     assert summary["screen"]["significant"] == ["restitution_pw"]
     assert summary["ascent"]["steps_run"] >= 2
     assert summary["rsm"]["met"]

@@ -65,6 +65,8 @@ OPTIONS
 def test_tiny_optuna_calibration_reaches_the_hidden_restitution(tmp_path):
     study = write_study(tmp_path / "drop", OPTUNA_DROP.replace("OPTIONS", "trials = 30\nseed = 3"))
     summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)
+    from demcal.calibrate.optuna_search import OptunaSummary
+    assert not OptunaSummary.from_json(summary).undeclared()  # its record declares every field written
     assert abs(summary["calibrated"]["restitution_pw"] - HIDDEN_RESTITUTION_PW) < 0.03, summary["calibrated"]
     assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
     assert (study / "calibration" / "optuna.db").is_file()
@@ -184,6 +186,8 @@ SURROGATE_DROP = OPTUNA_DROP.replace('method = "optuna"', 'method = "surrogate"'
 def test_tiny_surrogate_calibration_reaches_the_hidden_restitution(tmp_path):
     study = write_study(tmp_path / "drop", SURROGATE_DROP)
     summary = __import__("json").loads(demcal("calibrate", str(study), "--json", "--quiet", check=True).stdout)
+    from demcal.calibrate.surrogate import SurrogateSummary
+    assert not SurrogateSummary.from_json(summary).undeclared()
     assert abs(summary["calibrated"]["restitution_pw"] - HIDDEN_RESTITUTION_PW) < 0.03, summary
     assert summary["verification"]["drop.restitution_velocity"]["within_uncertainty"]
     assert summary["r_test"]["drop.restitution_velocity"] > 0.9

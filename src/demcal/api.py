@@ -24,7 +24,7 @@ import pandas as pd
 
 from .core.result import responses_to_json
 from .errors import DemcalError, Problem, StudyInvalid
-from .results import Comparison, Diagnosis, EffectChange, Ladder, Report, Result, Uncertainty
+from .results import Comparison, Diagnosis, EffectChange, Ladder, Report, Uncertainty
 
 
 @dataclass(frozen=True)
@@ -112,15 +112,16 @@ class Study:
                    result.failure.to_json() if result.failure else None, result.run_dir, result.wall_time_s,
                    list(result.warnings))
 
-    def calibrate(self, stage: str = "verify", workers: int | None = None, quiet: bool = True) -> Result:
-        """The study's [calibration] method to `stage` (the DoE chain's screen, ascent, rsm or verify)."""
+    def calibrate(self, stage: str = "verify", workers: int | None = None, quiet: bool = True):
+        """The study's [calibration] method to `stage` (the DoE chain's screen, ascent, rsm or verify): its
+        summary, a CalibrationSummary of the method's own (calibrate/method.py)."""
         from .calibrate.registry import ENGINES
         study = self._measured()
         if study.calibration is None:
             raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                         "targets = [\"test.observable\"], see README")])
-        summary = ENGINES[study.calibration.method](study, workers=workers, quiet=quiet).run(until=stage)
-        return Result.of("calibration", summary, "calibrated")
+        engine = ENGINES[study.calibration.method]
+        return engine.summary_type.from_json(engine(study, workers=workers, quiet=quiet).run(until=stage))
 
     def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Comparison:
         """Every test at the calibrated parameters: measured against simulated, z, trends."""

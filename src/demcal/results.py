@@ -1,152 +1,14 @@
-"""What the commands return, as typed records: the written contract of each result's fields (with units),
-read by the command line's printers and by notebooks (`result.candidates[0].effect`).
-
-Each record is read from the dict the library writes to disk (`from_json`) and gives it back unchanged
-(`to_json`: what `--json` prints and what STUDY/diagnosis/*.json hold). A key a record does not declare
-is kept in `extra` and given back too, so a newer writer never loses a field to an older reader; the tests
-check that the results they make leave `extra` empty, so a field added without being declared is noticed.
-Records also read as mappings (`result["totals"]`), as the dicts did.
+"""What the commands return, as typed records (demcal.core.record): the written contract of each result's
+fields, with units, read by the command line's printers and by notebooks (`result.candidates[0].effect`).
+Each reads the dict the library writes to disk and gives it back unchanged (what `--json` prints and what
+STUDY/diagnosis/*.json hold). A calibration's summary is its method's own record (calibrate/method.py).
 """
 from __future__ import annotations
 
-import types
-import typing
-from collections.abc import Mapping
-from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, ClassVar
+from dataclasses import dataclass, field
+from typing import ClassVar
 
-import pandas as pd
-
-
-def _optional(**kw):
-    """A field the writer leaves out when it has nothing to say (given back only when read)."""
-    return field(default=None, metadata={"optional": True, **kw})
-
-
-def _convert(tp, value):
-    if value is None:
-        return None
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        (inner,) = [a for a in args if a is not type(None)] or (Any,)
-        return _convert(inner, value)
-    if isinstance(tp, type) and issubclass(tp, Record) and isinstance(value, Mapping):
-        return tp.from_json(value)
-    if origin is list and args and isinstance(value, list):
-        return [_convert(args[0], v) for v in value]
-    if origin is dict and len(args) == 2 and isinstance(value, Mapping):
-        return {k: _convert(args[1], v) for k, v in value.items()}
-    return value
-
-
-def _dump(value):
-    if isinstance(value, Record):
-        return value.to_json()
-    if isinstance(value, list):
-        return [_dump(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _dump(v) for k, v in value.items()}
-    return value
-
-
-@dataclass(frozen=True, repr=False)
-class Record(Mapping):
-    """A result record: typed fields, `from_json` / `to_json`, and read-only mapping access by JSON key."""
-    KIND: ClassVar[str] = ""
-    ROWS: ClassVar[str | None] = None  # the field that to_pandas() tabulates (the record itself when None)
-    COLUMNS: ClassVar[tuple[str, ...]] = ()  # the columns worth a first look (all when empty)
-    extra: dict = field(default_factory=dict, kw_only=True, repr=False)  # keys not declared (module text)
-
-    @classmethod
-    def _keys(cls) -> dict[str, Any]:
-        return {f.metadata.get("json", f.name): f for f in fields(cls) if f.name != "extra"}
-
-    @classmethod
-    def from_json(cls, data: Mapping):
-        hints = typing.get_type_hints(cls)
-        keys = cls._keys()
-        values, missing = {}, []
-        for key, f in keys.items():
-            if key in data:
-                values[f.name] = _convert(hints[f.name], data[key])
-            elif f.default is MISSING and f.default_factory is MISSING:
-                missing.append(key)
-        if missing:
-            raise ValueError(f"{cls.__name__}: the result lacks {', '.join(missing)}")
-        return cls(**values, extra={k: v for k, v in data.items() if k not in keys})
-
-    def to_json(self) -> dict:
-        out = {}
-        for key, f in self._keys().items():
-            value = getattr(self, f.name)
-            if value is None and f.metadata.get("optional"):
-                continue
-            out[key] = _dump(value)
-        return {**out, **self.extra}
-
-    def undeclared(self) -> list[str]:
-        """Every key, here or in a nested record, that its record does not declare ("path.key")."""
-        out = [k for k in self.extra]
-        for f in fields(self):
-            value = getattr(self, f.name)
-            items = (value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list)
-                     else [(None, value)])
-            for k, v in items:
-                if isinstance(v, Record):
-                    out += [f"{f.name}{'' if k is None else f'[{k}]'}.{u}" for u in v.undeclared()]
-        return out
-
-    def __getitem__(self, key: str) -> Any:
-        return self.to_json()[key]
-
-    def __iter__(self):
-        return iter(self.to_json())
-
-    def __len__(self) -> int:
-        return len(self.to_json())
-
-    def __repr__(self) -> str:
-        keys = list(self.to_json())
-        return f"<demcal {self.KIND or type(self).__name__}: {', '.join(keys[:8])}{', …' if len(keys) > 8 else ''}>"
-
-    def to_pandas(self) -> pd.DataFrame:
-        data = self.to_json()
-        rows = data.get(self.ROWS, []) if self.ROWS else [data]
-        if isinstance(rows, Mapping):  # {name: record}: one row per name
-            rows = [{"name": name, **(value if isinstance(value, Mapping) else {"value": value})}
-                    for name, value in rows.items()]
-        frame = pd.DataFrame(rows)
-        keep = [c for c in self.COLUMNS if c in frame.columns]
-        return frame[keep] if keep else frame
-
-
-@dataclass(frozen=True, repr=False)
-class Result(Record):
-    """A result whose fields are the method's own (a calibration summary: each method writes its own)."""
-    kind: str = ""
-    data: dict = field(default_factory=dict)
-    rows_key: str | None = None
-    columns: tuple[str, ...] = ()
-
-    @classmethod
-    def of(cls, kind: str, data: dict, rows: str | None = None, columns: tuple[str, ...] = ()) -> "Result":
-        return cls(kind, dict(data), rows, columns)
-
-    def to_json(self) -> dict:
-        return self.data
-
-    def to_pandas(self) -> pd.DataFrame:
-        rows = self.data.get(self.rows_key, []) if self.rows_key else [self.data]
-        if isinstance(rows, Mapping):
-            rows = [{"name": name, **(value if isinstance(value, Mapping) else {"value": value})}
-                    for name, value in rows.items()]
-        frame = pd.DataFrame(rows)
-        keep = [c for c in self.columns if c in frame.columns]
-        return frame[keep] if keep else frame
-
-    def __repr__(self) -> str:
-        keys = list(self.data)
-        return f"<demcal {self.kind}: {', '.join(keys[:8])}{', …' if len(keys) > 8 else ''}>"
+from .core.record import Record, optional_field
 
 
 @dataclass(frozen=True, repr=False)
@@ -318,7 +180,7 @@ class Tie(Record):
     separating: list[list[str]]  # (geometry, why)
     separating_tests: list[str]
     separating_used: list[bool]  # the study already has that geometry
-    predicted_difference: dict | None = _optional()
+    predicted_difference: dict | None = optional_field()
 
 
 @dataclass(frozen=True, repr=False)

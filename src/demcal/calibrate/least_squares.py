@@ -38,14 +38,27 @@ from ..evaluation.scatter import chi2_noise_sd, seed_noise
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from ..study.methods import LEAST_SQUARES
-from .method import CalibrationMethod, value_lines
+from .method import CalibrationMethod, CalibrationSummary, value_lines
 
 MIN_TRUST = 0.02
+
+
+@dataclass(frozen=True, repr=False)
+class LeastSquaresSummary(CalibrationSummary):
+    method: str
+    effects: list[str]
+    iterations: int
+    stopped: str  # the stopping rule that ended it
+    chi2: float  # at the best point, sum of z^2 over the targets
+    predicted_chi2_next: float  # one step of the linear model away (bounds only): how far from converged
+    jacobian_measurements: int
+    broyden_updates: int
 
 
 @dataclass
 class LeastSquaresCalibration(CalibrationMethod):
     settings = LEAST_SQUARES
+    summary_type = LeastSquaresSummary
     widen_on_scatter = True  # double the seeds at the first rejection when the runs scatter (module text)
 
     def __post_init__(self):
@@ -57,14 +70,12 @@ class LeastSquaresCalibration(CalibrationMethod):
         return [calibrated_unknown(self.study, n, values[n], self.cfg["step"]) for n in self.config.factors]
 
     @staticmethod
-    def describe(summary: dict) -> list[str]:
-        lines = [f"calibration of {summary['study']} (least squares): targets {', '.join(summary['targets'])}",
-                 f"  {summary['iterations']} iteration(s); stopped: {summary['stopped']}"]
-        if "predicted_chi2_next" in summary:
-            lines.append(f"  chi2 {summary['chi2']:.4g}; the linear model's next step would reach "
-                         f"{summary['predicted_chi2_next']:.4g} (sensitivities measured "
-                         f"{summary['jacobian_measurements']}x, Broyden-updated {summary['broyden_updates']}x)")
-        return lines + value_lines(summary)
+    def describe(summary: LeastSquaresSummary) -> list[str]:
+        return [f"calibration of {summary.study} (least squares): targets {', '.join(summary.targets)}",
+                f"  {summary.iterations} iteration(s); stopped: {summary.stopped}",
+                f"  chi2 {summary.chi2:.4g}; the linear model's next step would reach "
+                f"{summary.predicted_chi2_next:.4g} (sensitivities measured "
+                f"{summary.jacobian_measurements}x, Broyden-updated {summary.broyden_updates}x)"] + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:
         seeds = list(range(1, self.config.replicates + 1))

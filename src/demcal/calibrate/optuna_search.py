@@ -29,7 +29,7 @@ from ..evaluation.evaluator import Evaluator
 from ..evaluation.seeds import comparison_seeds
 from ..study import CurveMeasurement, ScalarMeasurement
 from ..study.methods import OPTUNA
-from .method import CalibrationMethod, value_lines
+from .method import CalibrationMethod, CalibrationSummary, value_lines
 
 
 def _sampler(name: str, seed: int):
@@ -88,9 +88,24 @@ def open_storage(url: str):
             time.sleep(0.05 * (attempt + 1))
 
 
+@dataclass(frozen=True, repr=False)
+class OptunaSummary(CalibrationSummary):
+    method: str
+    sampler: str
+    storage: str  # the Optuna storage URL (optuna-dashboard opens it)
+    optuna_study: str
+    trials: int
+    failed_trials: int
+    stopped: str
+    best_trial: int
+    objective: float  # the best trial's, sum of the scaled squared components
+    components: dict[str, float]  # the best trial's objective by target
+
+
 @dataclass
 class OptunaCalibration(CalibrationMethod):
     settings = OPTUNA
+    summary_type = OptunaSummary
 
     def __post_init__(self):
         super().__post_init__()
@@ -134,13 +149,13 @@ class OptunaCalibration(CalibrationMethod):
 
     # --- the loop -----------------------------------------------------------------------------------
     @staticmethod
-    def describe(summary: dict) -> list[str]:
-        return [f"calibration of {summary['study']} (optuna, {summary['sampler']}): targets "
-                f"{', '.join(summary['targets'])}",
-                f"  {summary['trials']} trial(s), {summary['failed_trials']} failed; stopped: {summary['stopped']}; "
-                f"best trial {summary['best_trial']} (objective {summary['objective']:.4g}); storage "
-                f"{summary['storage']}",
-                f"  watch or browse it: optuna-dashboard {summary['storage']}  (pip install 'demcal[dashboard]')"
+    def describe(summary: OptunaSummary) -> list[str]:
+        return [f"calibration of {summary.study} (optuna, {summary.sampler}): targets "
+                f"{', '.join(summary.targets)}",
+                f"  {summary.trials} trial(s), {summary.failed_trials} failed; stopped: {summary.stopped}; "
+                f"best trial {summary.best_trial} (objective {summary.objective:.4g}); storage "
+                f"{summary.storage}",
+                f"  watch or browse it: optuna-dashboard {summary.storage}  (pip install 'demcal[dashboard]')"
                 ] + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:

@@ -32,7 +32,7 @@ from ..evaluation.evaluator import Evaluator, values_by_element
 from ..evaluation.seeds import comparison_seeds
 from ..study.methods import SURROGATE
 from . import designs
-from .method import CalibrationMethod, value_lines
+from .method import CalibrationMethod, CalibrationSummary, value_lines
 
 CV_FOLDS = 5
 RESTARTS = 3  # seeded L-BFGS starts per hidden size
@@ -87,9 +87,22 @@ def search(model, measured: np.ndarray, std: np.ndarray, n_inputs: int, seed: in
     return result.x, float(result.fun)
 
 
+@dataclass(frozen=True, repr=False)
+class SurrogateSummary(CalibrationSummary):
+    method: str
+    design: str
+    rounds: int
+    stopped: str
+    hidden_size: int  # of the network chosen by cross-validation
+    r_train: dict[str, float]  # per target: correlation of the network with the runs it learned from
+    r_test: dict[str, float]  # and with those it did not
+    scale: dict[str, float]  # per target: the std the misfit is scaled by
+
+
 @dataclass
 class SurrogateCalibration(CalibrationMethod):
     settings = SURROGATE
+    summary_type = SurrogateSummary
 
     def __post_init__(self):
         super().__post_init__()
@@ -158,12 +171,12 @@ class SurrogateCalibration(CalibrationMethod):
         return np.array(unique)
 
     @staticmethod
-    def describe(summary: dict) -> list[str]:
-        return [f"calibration of {summary['study']} (surrogate, {summary['design']} design): targets "
-                f"{', '.join(summary['targets'])}",
-                f"  {summary['rounds']} round(s); stopped: {summary['stopped']}; network hidden size "
-                f"{summary['hidden_size']}; R train/test " + ", ".join(
-                    f"{n} {summary['r_train'][n]:.3f}/{summary['r_test'][n]:.3f}" for n in summary["r_train"])
+    def describe(summary: SurrogateSummary) -> list[str]:
+        return [f"calibration of {summary.study} (surrogate, {summary.design} design): targets "
+                f"{', '.join(summary.targets)}",
+                f"  {summary.rounds} round(s); stopped: {summary.stopped}; network hidden size "
+                f"{summary.hidden_size}; R train/test " + ", ".join(
+                    f"{n} {summary.r_train[n]:.3f}/{summary.r_test[n]:.3f}" for n in summary.r_train)
                 ] + value_lines(summary)
 
     def run(self, until: str = "verify") -> dict:

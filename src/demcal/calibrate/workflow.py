@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from ..core.fileio import atomic_write, output_folder
+from ..core.record import optional_field
 from ..core.tables import write_json, write_table
 from ..evaluation.evaluator import Evaluator, RunCount
 from ..evaluation.seeds import comparison_seeds
@@ -21,7 +22,7 @@ from ..study.methods import DOE
 from . import ascent as climb
 from . import designs
 from .anova import analyze, reduce
-from .method import CalibrationMethod
+from .method import CalibrationMethod, CalibrationSummary
 from .solve import solve
 
 STAGES = ("screen", "ascent", "rsm", "verify")
@@ -31,10 +32,18 @@ def target_name(target: tuple[str, str]) -> str:
     return f"{target[0]}.{target[1]}"
 
 
+@dataclass(frozen=True, repr=False)
+class ChainSummary(CalibrationSummary):
+    screen: dict  # design, significant factors, ranking per target
+    ascent: dict | None = optional_field()  # best_step, best_relative_error, steps_run, bracket
+    rsm: dict | None = optional_field()  # predicted, met, rule, solutions, solution_ranges
+
+
 @dataclass
 class Calibration(CalibrationMethod):
     """`method = "doe"`: the papers' chain, screen -> ascent -> rsm -> verify."""
     settings = DOE
+    summary_type = ChainSummary
     runs: dict[str, RunCount] = field(default_factory=dict)  # per stage
     points: dict[str, int] = field(default_factory=dict)  # per stage
 
@@ -257,20 +266,20 @@ class Calibration(CalibrationMethod):
         return out
 
     @staticmethod
-    def describe(summary: dict) -> list[str]:
-        screen = summary["screen"]
-        lines = [f"calibration of {summary['study']}: targets {', '.join(summary['targets'])}",
+    def describe(summary: ChainSummary) -> list[str]:
+        screen = summary.screen
+        lines = [f"calibration of {summary.study}: targets {', '.join(summary.targets)}",
                  f"  screen ({screen['design']}): significant {', '.join(screen['significant'])}"]
-        if "ascent" in summary:
-            a = summary["ascent"]
+        if summary.ascent is not None:
+            a = summary.ascent
             lines.append(f"  ascent: best at step {a['best_step']} of {a['steps_run']} run, relative error "
                          f"{a['best_relative_error']:.3%}; bracket "
                          + ", ".join(f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in a["bracket"].items()))
-        if "rsm" in summary:
-            r = summary["rsm"]
+        if summary.rsm is not None:
+            r = summary.rsm
             lines.append(f"  rsm: target {'met' if r['met'] else 'NOT met'} on {r['solutions']} distinct "
                          f"solution(s); chosen {r['rule']}")
-            for name, value in summary["calibrated"].items():
+            for name, value in (summary.calibrated or {}).items():
                 lo, hi = r["solution_ranges"].get(name, (value, value))
                 lines.append(f"    {name:32s} {value:12.5g}   (solutions span {lo:.4g}..{hi:.4g})")
             lines += [f"    predicted {name}: {value:.5g}" for name, value in r["predicted"].items()]

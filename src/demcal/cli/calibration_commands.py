@@ -29,22 +29,22 @@ def cmd_calibrate(args) -> int:
     return EXIT_OK
 
 
-def print_verification_and_runs(summary: dict) -> None:
-    for name, v in summary.get("verification", {}).items():
-        if v.get("curve_objective"):
-            print(f"  verify {name}: curve {v['curve_objective']} {v['simulated']:.4g}, scaled by the curve's std "
-                  f"{v['z']:.3g}, {'within' if v['within_uncertainty'] else 'OUTSIDE'} 2 std")
+def print_verification_and_runs(summary) -> None:
+    for name, v in (summary.verification or {}).items():
+        if v.curve_objective:
+            print(f"  verify {name}: curve {v.curve_objective} {v.simulated:.4g}, scaled by the curve's std "
+                  f"{v.z:.3g}, {'within' if v.within_uncertainty else 'OUTSIDE'} 2 std")
             continue
-        sim_std = f" ± {v['simulated_std']:.3g}" if v["simulated_std"] is not None else ""
-        z = f", z {v['z']:+.2f}" if v.get("z") is not None else ""
-        print(f"  verify {name}: simulated {v['simulated']:.5g}{sim_std} ({v['replicates']} seeds) vs measured "
-              f"{v['measured']:.5g} ± {v['measured_std']:.3g}: relative error {v['relative_error']:.2%}{z}, "
-              f"{'within' if v['within_uncertainty'] else 'OUTSIDE'} the uncertainty")
-    for stage, r in summary["runs"].items():
+        sim_std = f" ± {v.simulated_std:.3g}" if v.simulated_std is not None else ""
+        z = f", z {v.z:+.2f}" if v.z is not None else ""
+        print(f"  verify {name}: simulated {v.simulated:.5g}{sim_std} ({v.replicates} seeds) vs measured "
+              f"{v.measured:.5g} ± {v.measured_std:.3g}: relative error {v.relative_error:.2%}{z}, "
+              f"{'within' if v.within_uncertainty else 'OUTSIDE'} the uncertainty")
+    for stage, r in summary.runs.items():
         points = f"{r['points']} points, " if "points" in r else ""
         print(f"  runs {stage:7s}: {points}{r['runs']} solver runs ({r['started']} started now, "
               f"{r['runs'] - r['started']} cached, {r['failed']} failed)")
-    for note in summary["notes"]:
+    for note in summary.notes:
         print(f"  note: {note}")
 
 
