@@ -9,7 +9,7 @@ then `demcal report`. Prints per study the wall time, the solver runs started, a
 studies' READMEs quote (from calibration/summary.json and diagnosis/compare.json), so the READMEs'
 tables can be checked against a fresh run. --fresh deletes the study's runs and outputs first (from an
 empty store: the wall time is the real cost); without it the store is reused. The results go to
-benchmarks/example_studies_<mode>.json: a run of some studies replaces their entries, keeps the rest.
+benchmarks/results/example_studies_<mode>.json: a run of some studies replaces their entries, keeps the rest.
 """
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def run_study(name: str, mode: str, fresh: bool, workers: list[str]) -> dict:
     rows.update({"wall_s": time.perf_counter() - t0, "solver_runs_started": started,
                  "comparison": [{k: e[k] for k in ("element", "measured", "simulated", "relative_error", "z")}
                                 for e in comparison["elements"]],
-                 "report": report["report"], "figures": len(report["figures"])})
+                 "report": str(Path(report["report"]).relative_to(ROOT)), "figures": len(report["figures"])})
     return rows
 
 
@@ -97,13 +97,13 @@ def main() -> None:
                   f"({100 * e['relative_error']:.1f} %, z {e['z']:+.2f})")
         print(f"  total {result['wall_s']:.0f} s wall, {result['solver_runs_started']} solver runs started; "
               f"report {result['report']} ({result['figures']} figures)", flush=True)
-    out = ROOT / "benchmarks" / f"example_studies_{args.mode}.json"
+    out = ROOT / "benchmarks" / "results" / f"example_studies_{args.mode}.json"
     # a run of some studies replaces their entries and keeps the others' from earlier runs
     earlier = json.loads(out.read_text()) if out.is_file() else []
     ran = {r["study"] for r in results}
     merged = [r for r in earlier if r["study"] not in ran] + results
     out.write_text(json.dumps(sorted(merged, key=lambda r: r["study"]), indent=2, default=float))
-    print(f"written {out} ({len(merged)} studies)")
+    print(f"written {out.relative_to(ROOT)} ({len(merged)} studies)")
 
 
 if __name__ == "__main__":
