@@ -124,6 +124,24 @@ def test_two_candidates_within_noise_of_each_other_cannot_be_told_apart(tmp_path
     assert "Cannot be told apart" in d["verdict"]
 
 
+def test_two_refits_closer_than_the_refits_resolve_are_a_tie(tmp_path):
+    # little seed noise (simulation std 0.3 deg): the AIC gap between the two refits is far beyond 3 sd
+    # of their noise, but a refit stops once the further gain it predicts is below chi2_99(1) = 6.63, so a
+    # gap below that may be only where each refit stopped: a tie; a gap above it is an answer
+    probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
+    close = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [1.45, -1.2])}  # AIC gap 3.4 + 2
+    d = _case(tmp_path / "close", [-6.0, -6.0], close, probes, sim_std=0.3)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    gap = rows["rolling_resistance"]["aic"] - rows["cohesion"]["aic"]
+    noise = 3 * math.hypot(rows["cohesion"]["chi2_own_noise_sd"], rows["rolling_resistance"]["chi2_own_noise_sd"])
+    assert max(3.84, noise) < gap < 6.63, (gap, noise)
+    assert d["verdict_kind"] == "indistinguishable", d["verdict"]
+    assert d["indistinguishable"][0]["effects"] == ["cohesion", "rolling_resistance"]
+    apart = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [2.0, -1.8])}  # AIC gap 7.1 + 2
+    d = _case(tmp_path / "apart", [-6.0, -6.0], apart, probes, sim_std=0.3)
+    assert d["verdict_kind"] == "missing" and "Most likely missing: cohesion" in d["verdict"], d["verdict"]
+
+
 def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise_bar(tmp_path):
     # noisy heaps (simulation std 2 deg): cohesion clears the bar of "something is missing"; rolling
     # resistance does not by itself, but it improves the fit by AIC and chi2_95 and lies within noise of

@@ -190,11 +190,17 @@ def score(evaluation: Evaluation, means: np.ndarray, measured: np.ndarray, sigma
         evaluation.chi2 = float(np.nansum(evaluation.z**2))
 
 
+# the smallest further chi2 gain a refit pursues: chi2_99(1), so a single element's noise cannot keep a refit
+# going. A refit may therefore stop up to this much above its optimum, and differences of chi2 between
+# refits below it are not resolved by them (verdict.py's ties use it).
+REFIT_RESOLUTION = float(chi2_dist.ppf(0.99, 1))
+
+
 def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -> bool:
     """The next proposal (from the surrogate corrected at the real points so far) predicts a chi2 lower
     than the best measured one by more than noise: 3 sd of that chi2's seed noise, and at least
-    chi2_99(1), so a single element's noise cannot keep a refit going."""
+    REFIT_RESOLUTION."""
     if best is None or not math.isfinite(best.chi2):
         return False
-    margin = max(float(chi2_dist.ppf(0.99, 1)), 3.0 * chi2_noise_sd(best.z, tau))
+    margin = max(REFIT_RESOLUTION, 3.0 * chi2_noise_sd(best.z, tau))
     return best.chi2 - proposal.predicted_chi2 > margin

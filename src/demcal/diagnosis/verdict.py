@@ -16,7 +16,7 @@ from ..solvers import solvers_running
 from ..study import Study
 from .compare import trend_groups
 from .probes import moot_tests, setting
-from .refit import Hypothesis
+from .refit import REFIT_RESOLUTION, Hypothesis
 
 WITHIN_NOISE_Z = 3.0
 # the misfit is beyond noise when chi2 exceeds this quantile of chi-square (dof = elements - parameters): a
@@ -24,7 +24,8 @@ WITHIN_NOISE_Z = 3.0
 # differences (its tools, its packing, its post-processing) add their share
 WITHIN_NOISE_QUANTILE = 0.99
 # two candidates tie when their AIC differ by less than this many sd of their two refit chi2 values' seed
-# noise (or chi2(1) 95 %)
+# noise, or less than the refits resolve (refit.REFIT_RESOLUTION: a refit stops once the further gain it
+# predicts is below it, so a smaller gap between two refits may be only where each stopped)
 TIE_Z = 3.0
 
 
@@ -185,8 +186,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
 def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
     """The best candidate beyond noise that matches the trends, and every other candidate that matches
     them, improves the fit plausibly (AIC and chi2_95 of its parameters: `plausible`) and lies within
-    noise of it: the data cannot tell them apart, whether or not the other clears the bar of "something
-    is missing" by itself."""
+    noise of it, or within what the refits resolve: the data cannot tell them apart, whether or not the
+    other clears the bar of "something is missing" by itself."""
     leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     if not leaders:
         return []
@@ -198,8 +199,7 @@ def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
         # the AIC gap (chi2 and 2 per parameter), against the seed noise of the two refit chi2 values alone:
         # the baseline's noise enters each candidate's bar of "beyond noise", not their difference
         gap = other["aic"] - best["aic"]
-        if gap < max(float(chi2_dist.ppf(0.95, 1)),
-                     TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"])):
+        if gap < max(REFIT_RESOLUTION, TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"])):
             za, zb = best["z_after"], other["z_after"]
             diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
             measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
