@@ -7,6 +7,7 @@ Subclasses are frozen dataclasses (`@dataclass(frozen=True, repr=False)`); a fie
 """
 from __future__ import annotations
 
+import functools
 import types
 import typing
 from collections.abc import Mapping
@@ -47,6 +48,12 @@ def _dump(value):
     return value
 
 
+@functools.cache
+def _hints(cls) -> dict[str, Any]:
+    """A record class's field types, resolved once (from_json runs per nested record)."""
+    return typing.get_type_hints(cls)
+
+
 @dataclass(frozen=True, repr=False)
 class Record(Mapping):
     """A result record: typed fields, `from_json` / `to_json`, and read-only mapping access by JSON key."""
@@ -61,7 +68,7 @@ class Record(Mapping):
 
     @classmethod
     def from_json(cls, data: Mapping):
-        hints = typing.get_type_hints(cls)
+        hints = _hints(cls)
         keys = cls._keys()
         values, missing = {}, []
         for key, f in keys.items():
@@ -73,14 +80,13 @@ class Record(Mapping):
             raise ValueError(f"{cls.__name__}: the result lacks {', '.join(missing)}")
         return cls(**values, extra={k: v for k, v in data.items() if k not in keys})
 
+    def _present(self) -> dict[str, Any]:
+        """The declared fields the record gives back (an optional one only when it was read), by JSON key."""
+        return {key: f for key, f in self._keys().items()
+                if not (f.metadata.get("optional") and getattr(self, f.name) is None)}
+
     def to_json(self) -> dict:
-        out = {}
-        for key, f in self._keys().items():
-            value = getattr(self, f.name)
-            if value is None and f.metadata.get("optional"):
-                continue
-            out[key] = _dump(value)
-        return {**out, **self.extra}
+        return {**{key: _dump(getattr(self, f.name)) for key, f in self._present().items()}, **self.extra}
 
     def undeclared(self) -> list[str]:
         """Every key, here or in a nested record, that its record does not declare ("path.key")."""
@@ -95,16 +101,19 @@ class Record(Mapping):
         return out
 
     def __getitem__(self, key: str) -> Any:
-        return self.to_json()[key]
+        present = self._present()
+        if key in present:  # only this field is turned into JSON, not the whole record
+            return _dump(getattr(self, present[key].name))
+        return self.extra[key]
 
     def __iter__(self):
-        return iter(self.to_json())
+        return iter([*self._present(), *self.extra])
 
     def __len__(self) -> int:
-        return len(self.to_json())
+        return len(self._present()) + len(self.extra)
 
     def __repr__(self) -> str:
-        keys = list(self.to_json())
+        keys = list(self)
         return f"<demcal {self.KIND or type(self).__name__}: {', '.join(keys[:8])}{', …' if len(keys) > 8 else ''}>"
 
     def to_pandas(self) -> pd.DataFrame:
