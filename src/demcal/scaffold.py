@@ -103,13 +103,14 @@ def _document(geometry_name: str, solver: str, law_name: str, drop: set[str]) ->
     doc["material"], doc["wall"] = _material(solver)
     doc["model"] = _model(law, model)
     doc["parameters"] = _parameters(model, calibrated, drop)
+    test = _test(geometry_name, solver, measured)
     tests = tomlkit.aot()
-    tests.append(_test(geometry_name, solver, measured))
+    tests.append(test)
     doc["tests"] = tests
     cal = tomlkit.table()
     cal.add("method", "least_squares")
     cal["method"].comment("or " + "; or ".join(OTHER_METHODS))
-    cal.add("targets", [f"{geometry_name.replace('_', '-')}.{o.name}" for o in measured])
+    cal.add("targets", [f"{test['name']}.{o.name}" for o in measured])
     cal.add("replicates", 2)
     cal["replicates"].comment("seeds per point (packings differ between seeds)")
     doc["calibration"] = cal
