@@ -32,11 +32,11 @@ HERE = Path(__file__).resolve().parent
 WORK = HERE / "results" / "diagnosis-work"
 
 
-def _cov_by_level(study, e, parameter: str | None) -> dict[float, tuple[float, int]]:
-    """The model's seed CoV of element e, pooled (root mean square) over the store's points of each level
-    of `parameter` (one level, 0, for the baseline), with the number of points."""
+def _cov_by_level(groups: dict, e, parameter: str | None) -> dict[float, tuple[float, int]]:
+    """The model's seed CoV of element e, pooled (root mean square) over the store's points (`groups`, from
+    store_groups) of each level of `parameter` (one level, 0, for the baseline), with the number of points."""
     out: dict[float, list[float]] = {}
-    for runs in store_groups(study).get(e.test, []):
+    for runs in groups.get(e.test, []):
         v = np.array([e.simulated(r.responses) for r in runs], float)
         v = v[np.isfinite(v)]
         if len(v) < 2 or not np.mean(v):
@@ -44,6 +44,10 @@ def _cov_by_level(study, e, parameter: str | None) -> dict[float, tuple[float, i
         level = round(float(dict(runs[0].spec.parameters).get(parameter, 0.0)) if parameter else 0.0, 3)
         out.setdefault(level, []).append(float(np.std(v, ddof=1) / abs(np.mean(v))))
     return {k: (math.sqrt(float(np.mean(np.square(c)))), len(c)) for k, c in sorted(out.items())}
+
+
+def _levels(d: dict[float, tuple[float, int]]) -> str:
+    return ", ".join(f"{k:g}: {c:.3f} ({n})" for k, (c, n) in d.items()) or "-"
 
 
 def main() -> int:
@@ -63,15 +67,16 @@ def main() -> int:
                         else current.model.effects)
         base = replace(current, model=Model(current.model.contact_law, base_effects))
         variant = replace(base, model=Model(base.model.contact_law, base_effects + (a.effect,)))
+        groups = {"baseline": store_groups(base), a.effect: store_groups(variant)}  # the store read once each
         for e in elements(base):
             if not e.measured:
                 continue
             row = {"case": case, "seed": int(seed), "element": e.name, "lab_cov": e.measured_std / abs(e.measured),
-                   "baseline": _cov_by_level(base, e, None), a.effect: _cov_by_level(variant, e, parameter)}
+                   "baseline": _cov_by_level(groups["baseline"], e, None),
+                   a.effect: _cov_by_level(groups[a.effect], e, parameter)}
             records.append(row)
-            fmt = lambda d: ", ".join(f"{k:g}: {c:.3f} ({n})" for k, (c, n) in d.items()) or "-"  # noqa: E731
-            print(f"{case} {seed} {e.name:38s} lab {row['lab_cov']:.3f} | model {fmt(row['baseline'])} | "
-                  f"{parameter} {fmt(row[a.effect])}")
+            print(f"{case} {seed} {e.name:38s} lab {row['lab_cov']:.3f} | model {_levels(row['baseline'])} | "
+                  f"{parameter} {_levels(row[a.effect])}")
     out = HERE / "results" / "replicate_scatter.json"
     out.write_text(json.dumps([{**r, "baseline": {str(k): v for k, v in r["baseline"].items()},
                                 a.effect: {str(k): v for k, v in r[a.effect].items()}} for r in records], indent=1))
