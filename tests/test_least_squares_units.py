@@ -6,11 +6,10 @@ import statistics
 from types import SimpleNamespace
 
 import numpy as np
+from conftest import write_study
 
 from demcal.calibrate.least_squares import LeastSquaresCalibration
 from demcal.study import load
-
-from conftest import write_study
 
 STUDY = """
 [study]
@@ -141,3 +140,26 @@ def test_a_better_point_is_not_rejected_because_the_best_points_own_seeds_scatte
     ls.evaluator, ls.widen_on_scatter = _Saturating(0), False
     coded = (ls.run(until="iterate")["calibrated"]["friction_pp"] - 0.5) / 0.3
     assert coded >= 0.3, coded
+
+
+def test_a_fit_that_cannot_reach_tolerance_stops_when_the_linear_model_promises_nothing_more(tmp_path, monkeypatch):
+    # the two heaps' measurements disagree by 8 deg: no friction fits both, and without the promise stop the
+    # fit runs on to a stall, trying steps the seeds' scatter cannot judge; 24 seeded problems, one rule
+    from demcal.calibrate import least_squares
+
+    def fits(label: str) -> list[tuple[float, int]]:
+        out = []
+        for salt in range(24):
+            ls = LeastSquaresCalibration(load(write_study(tmp_path / f"{label}-{salt}", STUDY)), quiet=True)
+            ls.evaluator = _Heaps(salt)
+            summary = ls.run(until="iterate")
+            out.append((abs((summary["calibrated"]["friction_pp"] - 0.5) / 0.3 - BEST), ls.evaluator.count.runs))
+        return out
+
+    stopping = fits("stop")
+    monkeypatch.setattr(least_squares, "promise_too_small", lambda *a: False)
+    running = fits("run")
+    runs_stop, runs_run = (statistics.median(r for _, r in x) for x in (stopping, running))
+    miss_stop, miss_run = (statistics.median(m for m, _ in x) for x in (stopping, running))
+    assert runs_stop <= 0.75 * runs_run, (runs_stop, runs_run)  # 104 against 156 runs when written
+    assert miss_stop <= miss_run + 0.1, (miss_stop, miss_run)

@@ -13,10 +13,14 @@ whose runs scatter between seeds, the first rejection (or a first "every target 
 seeds from then on and measures the best point and its sensitivities again on them: a point accepted on
 lucky seeds, or a finite difference that the seeds' luck turned the wrong way, would otherwise block
 every step that follows, and a tolerance met on two lucky seeds would stop the fit. It stops when every
-target is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)), when
-the run budget is spent, when the trust region has shrunk to nothing (stalled), or after
-max_iterations; the summary says which, and how far from converged it stopped: the chi2 the linear
-model predicts one unbounded-by-trust step away (`predicted_chi2_next`). Then a verification with other
+target is within `tolerance_z` of its measurement (z = residual / sqrt(std_meas^2 + std_sim^2)); when a
+trial is rejected and the linear model at the best point promises a chi2 gain (one step away, bounds
+only) no larger than the seeds' noise alone would make it promise, nor than 1 (`promise_too_small`: on a
+model that cannot fit every target, the trials after that are steps the seeds cannot judge, and each
+rejection would measure the sensitivities again); when the run budget is spent; when the trust region
+has shrunk to nothing (stalled); or after max_iterations. The summary says which, and how far from
+converged it stopped: the chi2 the linear model predicts one unbounded-by-trust step away
+(`predicted_chi2_next`). Then a verification with other
 seeds, as the DoE chain does.
 
 Good for a few parameters and a start that is roughly right (as after `demcal add-effect`, which starts
@@ -29,6 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
+from scipy.stats import chi2 as chi2_dist
 
 from ..core.fileio import output_folder
 from ..core.tables import write_json, write_table
@@ -41,6 +46,28 @@ from ..study.methods import LEAST_SQUARES
 from .method import CalibrationMethod, CalibrationSummary, value_lines
 
 MIN_TRUST = 0.02
+# the smallest chi2 gain worth a trial: one unit of chi2, and what the seeds' noise alone would make the
+# linear model promise 19 times in 20 (the noise of the residuals projected on the sensitivities' span)
+PROMISE_FLOOR = 1.0
+PROMISE_QUANTILE = 0.95
+
+
+def noise_promise(columns: np.ndarray, tau: np.ndarray) -> float:
+    """The chi2 gain the linear model would promise at the optimum from seed noise alone (sd tau per
+    element, in z units): the noise projected on the span of the sensitivities, p degrees of freedom,
+    each weighted by the noise it picks up (trace(P diag tau^2) / p), at PROMISE_QUANTILE."""
+    ok = np.isfinite(tau) & np.all(np.isfinite(columns), axis=1)
+    J, t2 = columns[ok], tau[ok] ** 2
+    p = np.linalg.matrix_rank(J) if J.size else 0
+    if p == 0:
+        return 0.0
+    projection = J @ np.linalg.pinv(J)
+    return float(np.trace(projection * t2[None, :]) / p * chi2_dist.ppf(PROMISE_QUANTILE, p))
+
+
+def promise_too_small(chi2: float, promised_chi2: float, noise: float) -> bool:
+    """The linear model's promised gain is no more than noise (`noise_promise`) or one unit would give."""
+    return chi2 - promised_chi2 < max(PROMISE_FLOOR, noise)
 
 
 @dataclass(frozen=True, repr=False)
@@ -89,7 +116,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
         measurements, updates, updated, widened = 1, 0, False, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
-            stop = self._stop_reason(best[1], trust)
+            stop = self._stop_reason(best, trust)
             if stop and stop.startswith("every target") and not widened:
                 # within tolerance on seeds whose luck may be all it is: the same check on twice the seeds
                 best, seeds, note = self._maybe_widen(best, seeds, names)
@@ -111,12 +138,19 @@ class LeastSquaresCalibration(CalibrationMethod):
             chi2 = float(np.nansum(trial.residual**2))
             best = self._on_scatter_of(best, trial)
             accepted = chi2 < best[3]
+            # a rejection where nothing beyond noise is left to gain ends the fit, before measuring again (on
+            # scattering runs only once the seeds were doubled: a promise judged on two seeds' noise is not)
+            settled = not accepted and (widened or not self._seed_noisy(best[4])) and self._nothing_promised(best)
             if accepted:
                 best = (proposal, trial.residual, self._broyden(columns, r, trial.residual, proposal, unknowns),
                         chi2, trial)
                 trust = min(1.0, trust * 1.5)
                 updates += 1
                 how = "Broyden update"
+            elif settled:
+                stop = settled
+                self._record(history, iteration, proposal, trial, chi2, accepted, trust, "rejected")
+                break
             elif updated:  # an updated model misled: measure the sensitivities afresh at the best point
                 trust /= 2.0
                 fresh = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds,
@@ -173,7 +207,19 @@ class LeastSquaresCalibration(CalibrationMethod):
         enough to make a worse point look better than it."""
         return chi2_noise_sd(sens.residual, seed_noise(sens)) > 1.0
 
-    def _stop_reason(self, residual: np.ndarray, trust: float) -> str | None:
+    def _nothing_promised(self, best: tuple) -> str | None:
+        """The stop after a rejected trial when the linear model, at the best point, promises no more than
+        noise would (`promise_too_small`): the remaining steps would be trials the seeds cannot judge."""
+        values, residual, columns, chi2, sens = best
+        promised = linear_fit(residual, columns, self._unknowns(values)).chi2
+        noise = noise_promise(columns, seed_noise(sens))
+        if not promise_too_small(chi2, promised, noise):
+            return None
+        return (f"converged: a trial was rejected and the linear model promises chi2 {chi2:.4g} -> {promised:.4g}, "
+                f"no more than max({PROMISE_FLOOR:g}, {noise:.3g} that the seed noise alone would promise)")
+
+    def _stop_reason(self, best: tuple, trust: float) -> str | None:
+        residual = best[1]
         if float(np.nanmax(np.abs(residual))) <= self.cfg["tolerance_z"]:
             return f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
         if self.evaluator.count.runs >= self.cfg["max_runs"]:
