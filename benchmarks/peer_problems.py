@@ -1,0 +1,235 @@
+"""The calibration problems of the peer benchmark (benchmarks/peer_benchmark.py): each a study, the
+parameters calibrated with their box, the observables with their measurement std, and the hidden points.
+
+    smoke   drop + inclined plane on LIGGGHTS, 3 parameters: three nearly one-parameter responses
+    heap    repose heaps in two cylinder sizes + inclined-plane sliding + drop on LIGGGHTS, 4 parameters
+            coupled through the heaps (particle friction, wall friction, rolling friction, restitution);
+            heaps scatter between seeds
+    bonded  three-point bending + uniaxial compression + direct tension of a bonded material on YADE,
+            4 parameters (bond normal and shear strength, bond normal stiffness, particle friction)
+
+Sizes (why): every tool evaluates hundreds of points per hidden point, so the specimens are as small as
+the responses stay meaningful: heaps of 150 and 400 particles of 1.5 mm radius lifted at 0.1 m/s with a
+time step of 0.2 Rayleigh times (about 3 s of one core each here), a 16 mm beam and 4 x 8 mm cylinders
+of 0.5 mm particles (a few seconds each). The measurements are the model at the hidden point (the mean
+of seeds 501-503) plus Gaussian noise of the stated std: the truth is inside the model class, so a
+verified answer is reachable on every hidden point.
+
+Hidden points: a seeded Latin hypercube of HIDDEN_POINTS points over the coded box [-1, 1]^d (one
+point in each fifth of every parameter's range, the two outer fifths included).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import tomlkit
+from scipy.stats import qmc
+
+from studies import GLASS_BEADS, hertz_mindlin
+
+HIDDEN_POINTS = 5
+HIDDEN_SEED = 2026  # the Latin hypercube's seed: the hidden points are fixed for every run of the benchmark
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    base: str  # study.toml without [parameters] and measurements: material, model, tests and conditions
+    fixed: dict[str, float]  # parameters held at a value
+    box: dict[str, tuple[float, float]]  # calibrated parameters: (low, high)
+    observables: list[tuple[str, str, float]]  # (test, observable, measurement std)
+    replicates: int  # seeds per point for demcal's methods (the study's [calibration] replicates)
+    verify_replicates: int  # fresh seeds the harness verifies every answer on
+    budget_points: int  # the most points any tool may evaluate (each point: every test once per seed)
+    describe: str = ""
+    demcal_methods: dict[str, dict] = field(default_factory=dict)  # record's method name -> [calibration] keys
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.box)
+
+    def coded(self, values: dict[str, float]) -> np.ndarray:
+        return np.array([2.0 * (values[n] - lo) / (hi - lo) - 1.0 for n, (lo, hi) in self.box.items()])
+
+    def actual(self, coded: np.ndarray) -> dict[str, float]:
+        return {n: lo + (float(c) + 1.0) / 2.0 * (hi - lo) for (n, (lo, hi)), c in zip(self.box.items(), coded)}
+
+    def hidden_points(self) -> list[dict[str, float]]:
+        unit = qmc.LatinHypercube(d=len(self.box), seed=HIDDEN_SEED).random(HIDDEN_POINTS)
+        return [self.actual(2.0 * u - 1.0) for u in unit]
+
+    def study_text(self, measured: dict[tuple[str, str], float] | None, method: str,
+                   answer: dict[str, float] | None = None) -> str:
+        """The study a user would write: the box calibrated, the measurements and the [calibration] table of
+        `method`; with `answer`, every parameter fixed there and no [calibration] (the verification study)."""
+        doc = tomlkit.parse(self.base)
+        params = tomlkit.table()
+        for name, value in self.fixed.items():
+            params[name] = value
+        for name, (lo, hi) in self.box.items():
+            if answer is None:
+                entry = tomlkit.inline_table()
+                entry.update({"low": lo, "high": hi})
+                params[name] = entry
+            else:
+                params[name] = float(answer[name])
+        doc["parameters"] = params
+        for test in doc["tests"]:
+            table = tomlkit.table()
+            for t, obs, std in self.observables:
+                if t == test["name"]:
+                    entry = tomlkit.inline_table()
+                    entry.update({"value": float(measured[(t, obs)]) if measured else 1.0, "std": std, "n": 5})
+                    table[obs] = entry
+            test["measurements"] = table
+        if answer is not None:
+            return tomlkit.dumps(doc)  # nothing to calibrate: compared as it stands
+        calibration = tomlkit.table()
+        calibration["targets"] = [f"{t}.{o}" for t, o, _ in self.observables]
+        calibration["replicates"] = self.replicates
+        calibration["verify_replicates"] = self.verify_replicates
+        calibration.update(self.demcal_methods.get(method, LEAST_SQUARES))
+        doc["calibration"] = calibration
+        return tomlkit.dumps(doc)
+
+
+DOE = {"method": "doe"}  # demcal's default method with its default settings
+LEAST_SQUARES = {"method": "least_squares"}
+
+SMOKE = Problem(
+    name="smoke",
+    describe="drop + inclined plane (LIGGGHTS), 3 parameters, deterministic",
+    base="[study]\nname = \"peer-smoke\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + """
+[[tests]]
+name = "drop"
+geometry = "drop_test"
+solver = "liggghts"
+timeout_s = 120
+[tests.conditions]
+drop_height_mm = 20.0
+[[tests]]
+name = "incline"
+geometry = "inclined_plane"
+solver = "liggghts"
+timeout_s = 120
+[tests.conditions]
+angle_step_deg = 0.5
+max_angle_deg = 40.0
+""",
+    fixed={"restitution_pp": 0.5, "friction_pp": 0.5, "rolling_friction_pp": 0.0},
+    box={"restitution_pw": (0.3, 0.8), "friction_pw": (0.2, 0.6), "rolling_friction_pw": (0.0, 0.2)},
+    observables=[("drop", "restitution_velocity", 0.01), ("incline", "sliding_onset_angle_deg", 0.5),
+                 ("incline", "rolling_onset_angle_deg", 0.5)],
+    replicates=1, verify_replicates=2, budget_points=300,
+    demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
+
+_FAST_HEAP = "lift_speed_m_s = 0.1\ntimestep_rayleigh_fraction = 0.2\nsettle_speed_m_s = 0.01\n"
+
+HEAP = Problem(
+    name="heap",
+    describe="two repose heaps + inclined-plane sliding + drop (LIGGGHTS), 4 coupled parameters, seed scatter",
+    base="[study]\nname = \"peer-heap\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + f"""
+[[tests]]
+name = "heap_small"
+geometry = "angle_of_repose"
+solver = "liggghts"
+timeout_s = 300
+[tests.conditions]
+particle_count = 150
+cylinder_radius_mm = 10.0
+{_FAST_HEAP}
+[[tests]]
+name = "heap_large"
+geometry = "angle_of_repose"
+solver = "liggghts"
+timeout_s = 300
+[tests.conditions]
+particle_count = 400
+cylinder_radius_mm = 15.0
+{_FAST_HEAP}
+[[tests]]
+name = "incline"
+geometry = "inclined_plane"
+solver = "liggghts"
+timeout_s = 120
+[tests.conditions]
+angle_step_deg = 0.5
+max_angle_deg = 40.0
+[[tests]]
+name = "drop"
+geometry = "drop_test"
+solver = "liggghts"
+timeout_s = 120
+[tests.conditions]
+drop_height_mm = 20.0
+""",
+    fixed={"restitution_pp": 0.5, "rolling_friction_pw": 0.05},
+    box={"friction_pp": (0.2, 0.8), "friction_pw": (0.2, 0.6), "rolling_friction_pp": (0.0, 0.2),
+         "restitution_pw": (0.3, 0.8)},
+    observables=[("heap_small", "angle_of_repose_deg", 1.0), ("heap_large", "angle_of_repose_deg", 1.0),
+                 ("incline", "sliding_onset_angle_deg", 0.5), ("drop", "restitution_velocity", 0.01)],
+    replicates=2, verify_replicates=3, budget_points=300,
+    demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
+
+_BONDED_MATERIAL = """[material]
+density_kg_m3 = 2200.0
+poisson_ratio = 0.4
+youngs_modulus_Pa = 1.0e9
+particle_radius_m = 0.0005
+[model]
+contact_law = "cohesive_frictional"
+effects = ["bonds"]
+"""
+
+BONDED = Problem(
+    name="bonded",
+    describe="three-point bending + uniaxial compression + direct tension (YADE), 4 bond parameters",
+    base="[study]\nname = \"peer-bonded\"\n" + _BONDED_MATERIAL + """
+[[tests]]
+name = "bending"
+geometry = "three_point_bending"
+solver = "yade"
+timeout_s = 600
+[tests.conditions]
+tools = "rigid"
+beam_length_mm = 16.0
+beam_width_mm = 2.5
+beam_height_mm = 2.5
+span_mm = 13.0
+punch_speed_m_s = 0.005
+density_scaling = 10.0
+max_deflection_mm = 1.0
+[[tests]]
+name = "compression"
+geometry = "uniaxial_compression"
+solver = "yade"
+timeout_s = 600
+[tests.conditions]
+diameter_mm = 4.0
+length_mm = 8.0
+plate_speed_m_s = 0.005
+density_scaling = 10.0
+max_strain = 0.06
+[[tests]]
+name = "tension"
+geometry = "direct_tension"
+solver = "yade"
+timeout_s = 600
+[tests.conditions]
+diameter_mm = 4.0
+length_mm = 8.0
+plate_speed_m_s = 0.005
+density_scaling = 10.0
+max_strain = 0.02
+""",
+    fixed={"friction_pw": 0.3, "bond_radius_m": 0.0005, "bond_shear_stiffness_N_m3": 5.0e11},
+    box={"bond_normal_strength_Pa": (2.0e6, 2.0e7), "bond_shear_strength_Pa": (2.0e6, 2.0e7),
+         "bond_normal_stiffness_N_m3": (2.0e11, 2.0e12), "friction_pp": (0.2, 0.8)},
+    observables=[("bending", "peak_force_N", 0.0), ("bending", "elastic_slope_N_mm", 0.0),
+                 ("compression", "peak_force_N", 0.0), ("compression", "elastic_slope_N_mm", 0.0),
+                 ("tension", "peak_force_N", 0.0)],
+    replicates=2, verify_replicates=3, budget_points=300,
+    demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
+
+PROBLEMS = {p.name: p for p in (SMOKE, HEAP, BONDED)}
