@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import subprocess
 import sys
 import time
@@ -110,6 +111,11 @@ def run_peer(problem: Problem, method: str, folder: Path, measured: dict, seed: 
                 "budget_points": problem.budget_points, "optuna_trials": OPTUNA_TRIALS}
     (folder / "instance.json").write_text(json.dumps(instance, indent=1) + "\n")
     (folder / "answer.json").unlink(missing_ok=True)
+    # a tool restarts from its start, its runs coming back from the store: no log or ACCES history of a
+    # previous attempt may count
+    (folder / "evaluations.jsonl").unlink(missing_ok=True)
+    for history in folder.glob("access_seed*"):
+        shutil.rmtree(history)
     out = subprocess.run([python, str(HERE / "peer_tools.py"), method, str(folder / "instance.json")],
                          capture_output=True, text=True)
     if out.returncode != 0 or not (folder / "answer.json").is_file():
@@ -137,7 +143,8 @@ def first_hit(problem: Problem, runs: list[dict], measured: dict) -> int | None:
 def verify(problem: Problem, folder: Path, measured: dict, method: str, answer: dict) -> dict:
     """The harness's verification: every parameter fixed at the answer, `demcal compare` on fresh seeds."""
     check = folder / "verify"
-    check.mkdir(exist_ok=True)
+    shutil.rmtree(check, ignore_errors=True)  # its runs are this verification's only
+    check.mkdir()
     values = {key: v for key, (v, _) in measured.items()}
     (check / "study.toml").write_text(problem.study_text(values, method, answer=answer))
     _with_stds(check / "study.toml", problem, measured)
