@@ -40,7 +40,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from peer_problems import PROBLEMS, Problem  # noqa: E402
+from peer_problems import PROBLEMS, RELATIVE_STD, Problem  # noqa: E402
 
 RESULTS = HERE / "results"
 WORK = RESULTS / "peer-work"
@@ -70,7 +70,7 @@ def store_runs(folder: Path) -> list[dict]:
 def measured_set(problem: Problem, k: int, hidden: dict[str, float]) -> dict[tuple[str, str], tuple[float, float]]:
     """(test, observable) -> (measured value, std) at hidden point k: the model there (mean of seeds
     501-503) plus Gaussian noise of the std (noise generator seeded by k); made once, kept in the work
-    folder. A std of 0 in the problem means 5 % of the value (the bonded tests' laboratory scatter)."""
+    folder. A std of None in the problem is RELATIVE_STD of the value."""
     path = WORK / problem.name / f"measured-p{k}.json"
     if path.is_file():
         return {tuple(key.split("|")): tuple(v) for key, v in json.loads(path.read_text()).items()}
@@ -85,7 +85,7 @@ def measured_set(problem: Problem, k: int, hidden: dict[str, float]) -> dict[tup
     rng = np.random.default_rng(1000 + k)
     out = {}
     for t, o, std in problem.observables:
-        sd = std if std > 0 else 0.05 * abs(model[(t, o)])
+        sd = std if std is not None else RELATIVE_STD * abs(model[(t, o)])
         out[(t, o)] = (float(model[(t, o)] + rng.normal(0.0, sd)), float(sd))
     path.write_text(json.dumps({"|".join(key): v for key, v in out.items()}, indent=1) + "\n")
     return out

@@ -20,6 +20,7 @@ point in each fifth of every parameter's range, the two outer fifths included).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,7 @@ from scipy.stats import qmc
 from studies import GLASS_BEADS, hertz_mindlin
 
 HIDDEN_POINTS = 5
+RELATIVE_STD = 0.05  # a std of None: this fraction of the measured value (the bonded tests' laboratory scatter)
 HIDDEN_SEED = 2026  # the Latin hypercube's seed: the hidden points are fixed for every run of the benchmark
 
 
@@ -38,7 +40,7 @@ class Problem:
     base: str  # study.toml without [parameters] and measurements: material, model, tests and conditions
     fixed: dict[str, float]  # parameters held at a value
     box: dict[str, tuple[float, float]]  # calibrated parameters: (low, high)
-    observables: list[tuple[str, str, float]]  # (test, observable, measurement std)
+    observables: list[tuple[str, str, float | None]]  # (test, observable, measurement std; None: RELATIVE_STD)
     replicates: int  # seeds per point for demcal's methods (the study's [calibration] replicates)
     verify_replicates: int  # fresh seeds the harness verifies every answer on
     budget_points: int  # the most points any tool may evaluate (each point: every test once per seed)
@@ -80,7 +82,7 @@ class Problem:
             for t, obs, std in self.observables:
                 if t == test["name"]:
                     entry = tomlkit.inline_table()
-                    entry.update({"value": float(measured[(t, obs)]) if measured else 1.0, "std": std, "n": 5})
+                    entry.update({"value": float(measured[(t, obs)]) if measured else 1.0, "std": std or 1.0, "n": 5})
                     table[obs] = entry
             test["measurements"] = table
         if answer is not None:
@@ -97,26 +99,23 @@ class Problem:
 DOE = {"method": "doe"}  # demcal's default method with its default settings
 LEAST_SQUARES = {"method": "least_squares"}
 
+def _test(name: str, geometry: str, solver: str, timeout_s: int, **conditions) -> str:
+    """One [[tests]] table of a study, its conditions as given."""
+    lines = ["[[tests]]", f"name = {json.dumps(name)}", f"geometry = {json.dumps(geometry)}",
+             f"solver = {json.dumps(solver)}", f"timeout_s = {timeout_s}", "[tests.conditions]"]
+    lines += [f"{k} = {json.dumps(v)}" for k, v in conditions.items()]
+    return "\n".join(lines) + "\n"
+
+
+DROP = _test("drop", "drop_test", "liggghts", 120, drop_height_mm=20.0)
+INCLINE = _test("incline", "inclined_plane", "liggghts", 120, angle_step_deg=0.5, max_angle_deg=40.0)
+FAST_HEAP = {"lift_speed_m_s": 0.1, "timestep_rayleigh_fraction": 0.2, "settle_speed_m_s": 0.01}
+BONDED_SPECIMEN = {"diameter_mm": 4.0, "length_mm": 8.0, "plate_speed_m_s": 0.005, "density_scaling": 10.0}
+
 SMOKE = Problem(
     name="smoke",
     describe="drop + inclined plane (LIGGGHTS), 3 parameters, deterministic",
-    base="[study]\nname = \"peer-smoke\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + """
-[[tests]]
-name = "drop"
-geometry = "drop_test"
-solver = "liggghts"
-timeout_s = 120
-[tests.conditions]
-drop_height_mm = 20.0
-[[tests]]
-name = "incline"
-geometry = "inclined_plane"
-solver = "liggghts"
-timeout_s = 120
-[tests.conditions]
-angle_step_deg = 0.5
-max_angle_deg = 40.0
-""",
+    base="[study]\nname = \"peer-smoke\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + DROP + INCLINE,
     fixed={"restitution_pp": 0.5, "friction_pp": 0.5, "rolling_friction_pp": 0.0},
     box={"restitution_pw": (0.3, 0.8), "friction_pw": (0.2, 0.6), "rolling_friction_pw": (0.0, 0.2)},
     observables=[("drop", "restitution_velocity", 0.01), ("incline", "sliding_onset_angle_deg", 0.5),
@@ -124,46 +123,15 @@ max_angle_deg = 40.0
     replicates=1, verify_replicates=2, budget_points=300,
     demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
 
-_FAST_HEAP = "lift_speed_m_s = 0.1\ntimestep_rayleigh_fraction = 0.2\nsettle_speed_m_s = 0.01\n"
-
 HEAP = Problem(
     name="heap",
     describe="two repose heaps + inclined-plane sliding + drop (LIGGGHTS), 4 coupled parameters, seed scatter",
-    base="[study]\nname = \"peer-heap\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]') + f"""
-[[tests]]
-name = "heap_small"
-geometry = "angle_of_repose"
-solver = "liggghts"
-timeout_s = 300
-[tests.conditions]
-particle_count = 150
-cylinder_radius_mm = 10.0
-{_FAST_HEAP}
-[[tests]]
-name = "heap_large"
-geometry = "angle_of_repose"
-solver = "liggghts"
-timeout_s = 300
-[tests.conditions]
-particle_count = 400
-cylinder_radius_mm = 15.0
-{_FAST_HEAP}
-[[tests]]
-name = "incline"
-geometry = "inclined_plane"
-solver = "liggghts"
-timeout_s = 120
-[tests.conditions]
-angle_step_deg = 0.5
-max_angle_deg = 40.0
-[[tests]]
-name = "drop"
-geometry = "drop_test"
-solver = "liggghts"
-timeout_s = 120
-[tests.conditions]
-drop_height_mm = 20.0
-""",
+    base="[study]\nname = \"peer-heap\"\n" + GLASS_BEADS + hertz_mindlin('["rolling_resistance"]')
+    + _test("heap_small", "angle_of_repose", "liggghts", 300, particle_count=150, cylinder_radius_mm=10.0,
+            **FAST_HEAP)
+    + _test("heap_large", "angle_of_repose", "liggghts", 300, particle_count=400, cylinder_radius_mm=15.0,
+            **FAST_HEAP)
+    + INCLINE + DROP,
     fixed={"restitution_pp": 0.5, "rolling_friction_pw": 0.05},
     box={"friction_pp": (0.2, 0.8), "friction_pw": (0.2, 0.6), "rolling_friction_pp": (0.0, 0.2),
          "restitution_pw": (0.3, 0.8)},
@@ -172,7 +140,10 @@ drop_height_mm = 20.0
     replicates=2, verify_replicates=3, budget_points=300,
     demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
 
-_BONDED_MATERIAL = """[material]
+BONDED = Problem(
+    name="bonded",
+    describe="three-point bending + uniaxial compression + direct tension (YADE), 4 bond parameters",
+    base="[study]\nname = \"peer-bonded\"\n" + """[material]
 density_kg_m3 = 2200.0
 poisson_ratio = 0.4
 youngs_modulus_Pa = 1.0e9
@@ -181,54 +152,16 @@ particle_radius_m = 0.0005
 contact_law = "cohesive_frictional"
 effects = ["bonds"]
 """
-
-BONDED = Problem(
-    name="bonded",
-    describe="three-point bending + uniaxial compression + direct tension (YADE), 4 bond parameters",
-    base="[study]\nname = \"peer-bonded\"\n" + _BONDED_MATERIAL + """
-[[tests]]
-name = "bending"
-geometry = "three_point_bending"
-solver = "yade"
-timeout_s = 600
-[tests.conditions]
-tools = "rigid"
-beam_length_mm = 16.0
-beam_width_mm = 2.5
-beam_height_mm = 2.5
-span_mm = 13.0
-punch_speed_m_s = 0.005
-density_scaling = 10.0
-max_deflection_mm = 1.0
-[[tests]]
-name = "compression"
-geometry = "uniaxial_compression"
-solver = "yade"
-timeout_s = 600
-[tests.conditions]
-diameter_mm = 4.0
-length_mm = 8.0
-plate_speed_m_s = 0.005
-density_scaling = 10.0
-max_strain = 0.06
-[[tests]]
-name = "tension"
-geometry = "direct_tension"
-solver = "yade"
-timeout_s = 600
-[tests.conditions]
-diameter_mm = 4.0
-length_mm = 8.0
-plate_speed_m_s = 0.005
-density_scaling = 10.0
-max_strain = 0.02
-""",
+    + _test("bending", "three_point_bending", "yade", 600, tools="rigid", beam_length_mm=16.0, beam_width_mm=2.5,
+            beam_height_mm=2.5, span_mm=13.0, punch_speed_m_s=0.005, density_scaling=10.0, max_deflection_mm=1.0)
+    + _test("compression", "uniaxial_compression", "yade", 600, **BONDED_SPECIMEN, max_strain=0.06)
+    + _test("tension", "direct_tension", "yade", 600, **BONDED_SPECIMEN, max_strain=0.02),
     fixed={"friction_pw": 0.3, "bond_radius_m": 0.0005, "bond_shear_stiffness_N_m3": 5.0e11},
     box={"bond_normal_strength_Pa": (2.0e6, 2.0e7), "bond_shear_strength_Pa": (2.0e6, 2.0e7),
          "bond_normal_stiffness_N_m3": (2.0e11, 2.0e12), "friction_pp": (0.2, 0.8)},
-    observables=[("bending", "peak_force_N", 0.0), ("bending", "elastic_slope_N_mm", 0.0),
-                 ("compression", "peak_force_N", 0.0), ("compression", "elastic_slope_N_mm", 0.0),
-                 ("tension", "peak_force_N", 0.0)],
+    observables=[("bending", "peak_force_N", None), ("bending", "elastic_slope_N_mm", None),
+                 ("compression", "peak_force_N", None), ("compression", "elastic_slope_N_mm", None),
+                 ("tension", "peak_force_N", None)],
     replicates=2, verify_replicates=3, budget_points=300,
     demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
 
