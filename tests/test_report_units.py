@@ -29,6 +29,9 @@ def test_anova_table_in_design_expert_layout_on_the_shell_screening():
     assert rows.loc["X1", ""] == rows.loc["X2", ""] == "significant"  # the paper: X1 and X2
     assert {rows.loc[f, ""] for f in ("X3", "X4", "X5")} == {"not significant"}
     assert round(rows.loc["Residual", "Sum of Squares"], 2) == 29.33 and rows.loc["Cor Total", "df"] == 11
+    # at the screening alpha of 0.1 the study sets (the Pareto chart's line), X3 (p 0.0817) is significant too
+    at_study_alpha = tables.anova_table(analyze(coded, "F_max", factors, "linear").to_json(), 0.1).set_index("Source")
+    assert at_study_alpha.loc["X3", ""] == "significant" and at_study_alpha.loc["X4", ""] == "not significant"
 
 
 def test_page_is_one_file_without_outside_references():

@@ -95,7 +95,9 @@ def _screening_section(w: _Writer, record: StudyRecord, folder: Path) -> Section
     s = Section("Screening and steepest ascent")
     w.figs(s, cf.pareto_figures(record, folder) + cf.ascent_figure(record, folder))
     for target, anova in record.anovas("screen").items():
-        w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}", tb.anova_table(anova))
+        alpha = tb.stage_alpha(record.study, "screening")
+        w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}; significant: p < "
+                f"{alpha:g} (the screening alpha)", tb.anova_table(anova, alpha))
     w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
     return s
 
@@ -104,8 +106,10 @@ def _surface_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Response surface")
     w.figs(s, cf.rsm_figures(record, folder))
     for target, anova in record.anovas("rsm").items():
-        w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}",
-                tb.anova_table(anova), "; ".join(anova.get("notes", [])))
+        alpha = tb.stage_alpha(record.study, "rsm")
+        w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}; "
+                f"significant: p < {alpha:g} (the surface's alpha)", tb.anova_table(anova, alpha),
+                "; ".join(anova.get("notes", [])))
         w.table(s, f"fit_rsm_{fg.slug(target)}", f"Fit statistics, {target}", tb.fit_statistics(anova))
         coded, actual = tb.final_equations(anova, record.study)
         s.parts.append(f"<h3>Final equation, {html.escape(target)}</h3><p>In terms of coded factors: "

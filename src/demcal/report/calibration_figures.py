@@ -12,13 +12,14 @@ from scipy import stats
 
 from .collect import StudyRecord
 from .figures import Figure, plt, save, short, slug  # figures.py sets the off-screen backend first
+from .tables import stage_alpha
 
 # --- DoE chain ----------------------------------------------------------------------------------
 
 def pareto_figures(record: StudyRecord, folder: Path) -> list[Figure]:
     """Screening: standardised effects |t| = |coefficient| / std error, sorted, with the t limit at alpha."""
     out = []
-    alpha = record.study.calibration.table("screening")["alpha"] if record.study.calibration else 0.1
+    alpha = stage_alpha(record.study, "screening")
     for target, anova in record.anovas("screen").items():
         terms = [t for t in anova.get("terms", []) if t.get("std_error")]
         if not terms:

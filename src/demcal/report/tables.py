@@ -9,6 +9,13 @@ import pandas as pd
 SIGNIFICANT_P = 0.05
 
 
+def stage_alpha(study, stage: str) -> float:
+    """A DoE stage's significance level as the study sets it ("screening", "rsm"); SIGNIFICANT_P when the
+    study's method has no such stage. The ANOVA tables' "significant" and the Pareto chart's line use it."""
+    tables = study.calibration.tables if study.calibration else {}
+    return float(tables.get(stage, {}).get("alpha", SIGNIFICANT_P))
+
+
 def comparison_table(comparison: dict) -> pd.DataFrame:
     rows = comparison["elements"]
     return pd.DataFrame([{"element": r["element"], "unit": r["unit"], "measured": r["measured"],
@@ -51,7 +58,7 @@ def _p_text(p) -> str:
     return "< 0.0001" if p < 1e-4 else f"{p:.4f}"
 
 
-def anova_table(anova: dict) -> pd.DataFrame:
+def anova_table(anova: dict, alpha: float = SIGNIFICANT_P) -> pd.DataFrame:
     """Design-Expert's ANOVA layout: Source, Sum of Squares, df, Mean Square, F-value, p-value, and the
     significance word; Residual, Lack of Fit, Pure Error and Cor Total below the terms."""
     def row(source, part, word=True):
@@ -60,7 +67,7 @@ def anova_table(anova: dict) -> pd.DataFrame:
         p = part.get("p")
         significance = ""
         if word and p is not None:
-            significance = "significant" if p < SIGNIFICANT_P else "not significant"
+            significance = "significant" if p < alpha else "not significant"
         return {"Source": source, "Sum of Squares": part.get("ss"), "df": part.get("df"),
                 "Mean Square": part.get("ms", part["ss"] / part["df"] if part.get("df") else None),
                 "F-value": part.get("f"), "p-value": _p_text(p), "": significance}
