@@ -15,6 +15,7 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 PROBLEMS = ("smoke", "heap", "bonded")
 DEFAULT = "demcal-doe"  # demcal's default method
+HIDDEN_POINTS = 5
 PEERS = ("grainlearning", "grainlearning-2x", "acces", "optuna-tpe", "optuna-cmaes")
 
 
@@ -46,6 +47,10 @@ def goal(problem: str, table: dict[str, dict]) -> str:
         return f"{problem}: not every method has run yet."
     name, best = max(peers, key=lambda mt: (mt[1]["success"], -mt[1]["runs"]))
     mine = table[DEFAULT]
+    missing = [m for m in (DEFAULT, *PEERS) if m not in table or table[m]["points"] < HIDDEN_POINTS]
+    if missing:
+        return (f"{problem}: partial ({', '.join(missing)} not yet on all {HIDDEN_POINTS} hidden points); the goal is "
+                "judged when every tool has run every point.")
     ok = mine["success"] >= best["success"] and mine["runs"] <= 0.5 * best["runs"]
     return (f"{problem}: {DEFAULT} verified on {mine['success']} of {mine['points']} hidden points with median "
             f"{mine['runs']:g} runs; the best peer, {name}, on {best['success']} of {best['points']} with "
