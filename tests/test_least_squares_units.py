@@ -6,10 +6,11 @@ import statistics
 from types import SimpleNamespace
 
 import numpy as np
-from conftest import write_study
 
 from demcal.calibrate.least_squares import LeastSquaresCalibration
 from demcal.study import load
+
+from conftest import write_study
 
 STUDY = """
 [study]

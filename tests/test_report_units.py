@@ -20,7 +20,8 @@ def test_anova_table_in_design_expert_layout_on_the_shell_screening():
     for f in factors:  # the published levels are the design's -1 / +1
         lo, hi = raw[f].min(), raw[f].max()
         coded[f] = (2 * raw[f] - lo - hi) / (hi - lo)
-    frame = tables.anova_table(analyze(coded, "F_max", factors, "linear").to_json())
+    anova = analyze(coded, "F_max", factors, "linear").to_json()
+    frame = tables.anova_table(anova)
     rows = frame.set_index("Source")
     assert list(frame.columns) == ["Source", "Sum of Squares", "df", "Mean Square", "F-value", "p-value", ""]
     assert list(rows.index) == ["Model", *factors, "Residual", "Cor Total"]  # no replicates: no lack of fit
@@ -30,7 +31,7 @@ def test_anova_table_in_design_expert_layout_on_the_shell_screening():
     assert {rows.loc[f, ""] for f in ("X3", "X4", "X5")} == {"not significant"}
     assert round(rows.loc["Residual", "Sum of Squares"], 2) == 29.33 and rows.loc["Cor Total", "df"] == 11
     # at the screening alpha of 0.1 the study sets (the Pareto chart's line), X3 (p 0.0817) is significant too
-    at_study_alpha = tables.anova_table(analyze(coded, "F_max", factors, "linear").to_json(), 0.1).set_index("Source")
+    at_study_alpha = tables.anova_table(anova, 0.1).set_index("Source")
     assert at_study_alpha.loc["X3", ""] == "significant" and at_study_alpha.loc["X4", ""] == "not significant"
 
 

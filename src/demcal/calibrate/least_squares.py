@@ -116,7 +116,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
         measurements, updates, updated, widened = 1, 0, False, False
         for iteration in range(2, self.cfg["max_iterations"] + 1):
-            stop = self._stop_reason(best, trust)
+            stop = self._stop_reason(best[1], trust)
             if stop and stop.startswith("every target") and not widened:
                 # within tolerance on seeds whose luck may be all it is: the same check on twice the seeds
                 best, seeds, note = self._maybe_widen(best, seeds, names)
@@ -218,8 +218,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         return (f"converged: a trial was rejected and the linear model promises chi2 {chi2:.4g} -> {promised:.4g}, "
                 f"no more than max({PROMISE_FLOOR:g}, {noise:.3g} that the seed noise alone would promise)")
 
-    def _stop_reason(self, best: tuple, trust: float) -> str | None:
-        residual = best[1]
+    def _stop_reason(self, residual: np.ndarray, trust: float) -> str | None:
         if float(np.nanmax(np.abs(residual))) <= self.cfg["tolerance_z"]:
             return f"every target within {self.cfg['tolerance_z']:g} combined standard deviation(s)"
         if self.evaluator.count.runs >= self.cfg["max_runs"]:

@@ -94,8 +94,8 @@ def _calibration_section(w: _Writer, record: StudyRecord, study: Study) -> Secti
 def _screening_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Screening and steepest ascent")
     w.figs(s, cf.pareto_figures(record, folder) + cf.ascent_figure(record, folder))
+    alpha = tb.stage_alpha(record.study, "screening")
     for target, anova in record.anovas("screen").items():
-        alpha = tb.stage_alpha(record.study, "screening")
         w.table(s, f"anova_screen_{fg.slug(target)}", f"ANOVA (screening), response {target}; significant: p < "
                 f"{alpha:g} (the screening alpha)", tb.anova_table(anova, alpha))
     w.table(s, "ascent_path", "Steepest-ascent path", record.table("ascent_path"))
@@ -105,8 +105,8 @@ def _screening_section(w: _Writer, record: StudyRecord, folder: Path) -> Section
 def _surface_section(w: _Writer, record: StudyRecord, folder: Path) -> Section:
     s = Section("Response surface")
     w.figs(s, cf.rsm_figures(record, folder))
+    alpha = tb.stage_alpha(record.study, "rsm")
     for target, anova in record.anovas("rsm").items():
-        alpha = tb.stage_alpha(record.study, "rsm")
         w.table(s, f"anova_rsm_{fg.slug(target)}", f"ANOVA (response surface, reduced model), response {target}; "
                 f"significant: p < {alpha:g} (the surface's alpha)", tb.anova_table(anova, alpha),
                 "; ".join(anova.get("notes", [])))
