@@ -27,6 +27,7 @@ has and takes every run a tool already did from the tool's store under benchmark
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import shutil
@@ -40,7 +41,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from peer_problems import PROBLEMS, RELATIVE_STD, Problem  # noqa: E402
+from peer_problems import HIDDEN_POINTS, PROBLEMS, RELATIVE_STD, Problem  # noqa: E402
 
 RESULTS = HERE / "results"
 WORK = RESULTS / "peer-work"
@@ -145,26 +146,15 @@ def verify(problem: Problem, folder: Path, measured: dict, method: str, answer: 
     check = folder / "verify"
     shutil.rmtree(check, ignore_errors=True)  # its runs are this verification's only
     check.mkdir()
-    values = {key: v for key, (v, _) in measured.items()}
-    (check / "study.toml").write_text(problem.study_text(values, method, answer=answer))
-    _with_stds(check / "study.toml", problem, measured)
+    (check / "study.toml").write_text(problem.study_text(measured, method, answer=answer))
     comparison = demcal("compare", str(check), "--replicates", str(problem.verify_replicates))
     z = {e["element"]: float(e["z"]) for e in comparison["elements"]}
     return {"z": z, "runs": len(store_runs(check)), "max_abs_z": max(abs(v) for v in z.values())}
 
 
-def _with_stds(path: Path, problem: Problem, measured: dict) -> None:
-    """The measured stds written into a study (the problems' relative stds resolved)."""
-    import tomlkit
-    doc = tomlkit.parse(path.read_text())
-    for test in doc["tests"]:
-        for obs in list(test.get("measurements", {})):
-            value, std = measured[(test["name"], obs)]
-            test["measurements"][obs]["value"], test["measurements"][obs]["std"] = value, std
-    path.write_text(tomlkit.dumps(doc))
-
-
+@functools.cache
 def versions() -> dict:
+    """demcal's version and commit and the solvers' Debian versions: one read per benchmark run."""
     out = {"demcal": metadata.version("demcal"),
            "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                                     cwd=HERE).stdout.strip()}
@@ -178,8 +168,7 @@ def one(problem: Problem, k: int, hidden: dict, method: str, seed: int, workers:
     measured = measured_set(problem, k, hidden)
     folder = WORK / problem.name / f"p{k}-{method}-s{seed}"
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "study.toml").write_text(problem.study_text({key: v for key, (v, _) in measured.items()}, method))
-    _with_stds(folder / "study.toml", problem, measured)
+    (folder / "study.toml").write_text(problem.study_text(measured, method))
     start = time.time()
     own_verify = 0
     if method.startswith("demcal-"):
@@ -217,6 +206,11 @@ def main() -> int:
     for method in a.methods.split(","):
         if method not in METHODS:
             print(f"error: --methods: no method {method!r} (allowed: {', '.join(METHODS)})", file=sys.stderr)
+            return 2
+    allowed = [str(k) for k in range(1, HIDDEN_POINTS + 1)]
+    for point in a.points.split(","):
+        if point.strip() not in allowed:
+            print(f"error: --points: no hidden point {point!r} (allowed: {', '.join(allowed)})", file=sys.stderr)
             return 2
     if any(m in PEER_TOOLS for m in a.methods.split(",")) and not Path(a.peers_python).is_file():
         print(f"error: --peers-python: {a.peers_python} does not exist (make it: python3 -m venv .peers && "

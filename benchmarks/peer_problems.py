@@ -61,10 +61,11 @@ class Problem:
         unit = qmc.LatinHypercube(d=len(self.box), seed=HIDDEN_SEED).random(HIDDEN_POINTS)
         return [self.actual(2.0 * u - 1.0) for u in unit]
 
-    def study_text(self, measured: dict[tuple[str, str], float] | None, method: str,
+    def study_text(self, measured: dict[tuple[str, str], tuple[float, float]] | None, method: str,
                    answer: dict[str, float] | None = None) -> str:
-        """The study a user would write: the box calibrated, the measurements and the [calibration] table of
-        `method`; with `answer`, every parameter fixed there and no [calibration] (the verification study)."""
+        """The study a user would write: the box calibrated, the measurements ((test, observable) -> (value,
+        std); None: placeholders, for the study that makes them) and the [calibration] table of `method`;
+        with `answer`, every parameter fixed there and no [calibration] (the verification study)."""
         doc = tomlkit.parse(self.base)
         params = tomlkit.table()
         for name, value in self.fixed.items():
@@ -79,10 +80,11 @@ class Problem:
         doc["parameters"] = params
         for test in doc["tests"]:
             table = tomlkit.table()
-            for t, obs, std in self.observables:
+            for t, obs, _ in self.observables:
                 if t == test["name"]:
                     entry = tomlkit.inline_table()
-                    entry.update({"value": float(measured[(t, obs)]) if measured else 1.0, "std": std or 1.0, "n": 5})
+                    value, sd = measured[(t, obs)] if measured else (1.0, 1.0)
+                    entry.update({"value": float(value), "std": float(sd), "n": 5})
                     table[obs] = entry
             test["measurements"] = table
         if answer is not None:

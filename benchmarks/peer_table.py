@@ -15,7 +15,7 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 PROBLEMS = ("smoke", "heap", "bonded")
 DEFAULT = "demcal-doe"  # demcal's default method
-HIDDEN_POINTS = 5
+HIDDEN_POINTS = 5  # peer_problems.HIDDEN_POINTS (not imported: this table needs only the records)
 PEERS = ("grainlearning", "grainlearning-2x", "acces", "optuna-tpe", "optuna-cmaes")
 
 
@@ -63,9 +63,8 @@ def table(problem: str, records: list[dict]) -> list[str]:
              "| method | verified (every abs z <= 2) | runs, median | stopped itself | worst abs z, median | "
              "distance (coded), median | first hit, median runs (secondary) |",
              "|---|---|---|---|---|---|---|"]
-    order = [m for m in (DEFAULT, "demcal-least-squares", *PEERS) if m in t] + sorted(set(t) - {DEFAULT,
-                                                                                             "demcal-least-squares",
-                                                                                             *PEERS})
+    known = (DEFAULT, "demcal-least-squares", *PEERS)
+    order = [m for m in known if m in t] + sorted(set(t) - set(known))
     for m in order:
         r = t[m]
         lines.append(f"| {m} | {r['success']} of {r['points']} | {r['runs']:g} | {r['own_rule']} of {r['points']} | "
