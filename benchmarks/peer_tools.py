@@ -59,7 +59,7 @@ class Evaluations:
                 v = [float(mine[t][o]) for t, o in self.i["observables"]]
             except (KeyError, TypeError, ValueError):
                 v = None  # a failed run: the tool is told the point is as bad as can be
-            z = None if v is None else [(a - m) / s for a, m, s in zip(v, self.i["measured"], self.i["std"])]
+            z = self.z(v)
             values.append(v)
             with open(self.log, "a") as handle:
                 handle.write(json.dumps({"point": [float(x) for x in point], "values": v, "z": z}) + "\n")
@@ -67,10 +67,12 @@ class Evaluations:
         out.unlink(missing_ok=True)
         return values
 
+    def z(self, v: list[float] | None) -> list[float] | None:
+        return None if v is None else [(a - m) / s for a, m, s in zip(v, self.i["measured"], self.i["std"])]
+
     def chi2(self, v: list[float] | None) -> float:
-        if v is None:
-            return 1e12
-        return sum(((a - m) / s) ** 2 for a, m, s in zip(v, self.i["measured"], self.i["std"]))
+        z = self.z(v)
+        return 1e12 if z is None else sum(x * x for x in z)
 
     def best(self) -> list[float]:
         """The evaluated point with the lowest sum of z^2 (for tools whose answer is their best evaluation)."""
