@@ -31,6 +31,9 @@ def liggghts_seeds(seed: int, count: int = 3) -> list[int]:
     return seeds
 
 
+MAX_ASPECT = 10.0  # smallest angle of a wall triangle about 5.7 deg, far above LIGGGHTS's limits
+
+
 def cylinder_stl(radius_m: float, height_m: float, segments: int = 48, name: str = "cylinder") -> str:
     """An open cylinder (side wall only) around the z axis from z = 0 to height, as ASCII STL."""
     return frustum_stl(radius_m, radius_m, 0.0, height_m, segments, name)
@@ -40,10 +43,13 @@ def frustum_stl(radius_low_m: float, radius_high_m: float, z_low_m: float, z_hig
                 segments: int = 48, name: str = "funnel") -> str:
     """The side wall of a cone frustum around the z axis (a cylinder when both radii are equal).
 
-    The wall is split into rows so that no triangle is much taller than wide: LIGGGHTS rejects
-    meshes whose elements have very small angles."""
+    The wall is split into rows so that no triangle is more than MAX_ASPECT times taller than wide:
+    LIGGGHTS warns below a smallest angle of 0.5 deg and refuses thinner elements. The rows are
+    coplanar, so they do not change the surface, but each costs time: a moving mesh updates every
+    element at every step."""
     slant = math.hypot(z_high_m - z_low_m, radius_high_m - radius_low_m)
-    rows = max(1, math.ceil(slant / (2 * math.pi * min(radius_low_m, radius_high_m) / segments)))
+    width = 2 * math.pi * min(radius_low_m, radius_high_m) / segments
+    rows = max(1, math.ceil(slant / (MAX_ASPECT * width)))
     lines = [f"solid {name}"]
     for row in range(rows):
         f0, f1 = row / rows, (row + 1) / rows
