@@ -420,14 +420,14 @@ particle_count = 600
 funnel_top_diameter_mm = 70.0
 funnel_outlet_diameter_mm = 24.0
 funnel_height_mm = 50.0
-outlet_height_mm = 12.0"""))
+outlet_height_mm = 30.0"""))  # clear of the heap's top (about 12 mm): an outlet the heap reaches caps the angle
     low = run(folder, "repose", {"friction_pp": 0.2})
     high = run(folder, "repose", {"friction_pp": 0.9})
     assert low.ok and high.ok, (low.failure, high.failure)
     a_low, a_high = low.responses["angle_of_repose_deg"], high.responses["angle_of_repose_deg"]
     print(f"funnel: friction 0.2 -> {a_low:.2f} deg, 0.9 -> {a_high:.2f} deg; retained "
           f"{low.responses['particles_retained']:.0f} / {high.responses['particles_retained']:.0f}")
-    assert 5.0 < a_low < a_high < 45.0
+    assert 5.0 < a_low and a_low + 2.0 < a_high < 45.0
     assert (low.run_dir / "funnel.stl").exists() and (low.run_dir / "baffle.stl").exists()
 
 
