@@ -127,7 +127,8 @@ def run_peer(problem: Problem, method: str, folder: Path, measured: dict, seed: 
 
 def first_hit(problem: Problem, runs: list[dict], measured: dict) -> int | None:
     """Runs until the first point whose every observable (its mean over the seeds run so far) is within 2
-    measurement std: the secondary, most favourable count."""
+    measurement std: a secondary count. It counts no simulation scatter (a point the tools run once has
+    none), where the verification's z does, so an answer can verify although no point was a first hit."""
     seen: dict[tuple, dict[tuple[str, str], list[float]]] = {}
     for n, run in enumerate(runs, start=1):
         point = tuple(round(float(run["parameters"].get(p, math.nan)), 12) for p in problem.names)

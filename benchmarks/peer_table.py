@@ -49,8 +49,8 @@ def goal(problem: str, table: dict[str, dict]) -> str:
     mine = table[DEFAULT]
     missing = [m for m in (DEFAULT, *PEERS) if m not in table or table[m]["points"] < HIDDEN_POINTS]
     if missing:
-        return (f"{problem}: partial ({', '.join(missing)} not yet on all {HIDDEN_POINTS} hidden points); the goal is "
-                "judged when every tool has run every point.")
+        return (f"{problem}: partial (of the methods the goal compares, {DEFAULT} and the peers: {', '.join(missing)} "
+                f"not yet on all {HIDDEN_POINTS} hidden points); the goal is judged when each has run every point.")
     ok = mine["success"] >= best["success"] and mine["runs"] <= 0.5 * best["runs"]
     return (f"{problem}: {DEFAULT} verified on {mine['success']} of {mine['points']} hidden points with median "
             f"{mine['runs']:g} runs; the best peer, {name}, on {best['success']} of {best['points']} with "
