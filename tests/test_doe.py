@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from demcal.calibrate import designs
-from demcal.calibrate.anova import analyze, reduce
+from demcal.calibrate import ascent, designs
+from demcal.calibrate.anova import reduce
 from demcal.calibrate.solve import solve
 
 from conftest import demcal
@@ -170,3 +170,17 @@ def test_solve_reports_the_solution_set_and_nearest_centre():
     assert solution.chosen == pytest.approx([0.25, 0.25], abs=1e-4)
     unreachable = solve([lambda x: 1.0 + 0.1 * x[0]], [5.0], dim=1)
     assert not unreachable.met and unreachable.notes
+
+
+def test_the_bracket_past_the_paths_end_halves_its_step_until_the_point_is_admissible():
+    step = np.array([-1.0, 0.5])  # coded: restitution down by 0.2 per step (centre 0.6), the other up
+    path = [k * step for k in range(3)]  # steps 0, 1, 2: restitution 0.6, 0.4, 0.2
+    restitution = lambda x: 0.6 + 0.2 * x[0]  # noqa: E731
+    admissible = lambda x: restitution(x) > 0.0  # noqa: E731  restitution's bounds are (0, 1]
+    lo, hi, before, after = ascent.bracket(path, 2, step, admissible)
+    assert (before, after) == (1.0, 0.5)  # a whole step past step 2 is restitution 0: half a step is 0.1
+    assert restitution(lo) == pytest.approx(0.1) and restitution(hi) == pytest.approx(0.4)
+    lo, hi, before, after = ascent.bracket(path, 1, step, admissible)  # inside the path: its neighbours
+    assert (before, after) == (1.0, 1.0) and restitution(lo) == pytest.approx(0.2)
+    lo, hi, *_ = ascent.bracket(path, 2, step)  # with no bounds the step is whole, as before
+    assert restitution(lo) == pytest.approx(0.0)

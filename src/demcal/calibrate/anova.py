@@ -143,7 +143,8 @@ class Anova:
 
         def row(source, d):
             f = d.get("f")
-            return (f"| {source} | {d['ss']:.6g} | {d['df']} | {d.get('ms', d['ss'] / d['df'] if d['df'] else 0):.6g} | "
+            ms = d.get("ms", d["ss"] / d["df"] if d["df"] else 0)
+            return (f"| {source} | {d['ss']:.6g} | {d['df']} | {ms:.6g} | "
                     f"{'' if f is None else f'{f:.4g}'} | {p_text(d.get('p'))} |")
 
         lines = [f"ANOVA for {self.response} ({len(self.terms)}-term model, {self.n} runs)", "",

@@ -41,8 +41,27 @@ def relative_error(values: list[float], targets: list[float]) -> float:
     return float(np.sqrt(np.mean(np.square(errs))))
 
 
-def bracket(path_points: list[np.ndarray], best: int, step_vector: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Coded low/high around the best point: its neighbours on the path (one step beyond the end)."""
-    before = path_points[best - 1] if best > 0 else path_points[best] - step_vector
-    after = path_points[best + 1] if best + 1 < len(path_points) else path_points[best] + step_vector
-    return np.minimum(before, after), np.maximum(before, after)
+def reach(start: np.ndarray, step: np.ndarray, admissible, halvings: int = 20) -> float:
+    """The largest of 1, 1/2, 1/4, ... such that start + fraction * step is admissible (0 if none is)."""
+    for i in range(halvings):
+        if admissible(start + 0.5**i * step):
+            return 0.5**i
+    return 0.0
+
+
+def bracket(path_points: list[np.ndarray], best: int, step_vector: np.ndarray,
+            admissible=lambda x: True) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Coded low/high around the best point: its neighbours on the path; past an end of the path, one
+    step beyond it, halved until the point is admissible (a design must not reach a restitution of 0).
+    Also returns the fractions of a step used before and after the best point."""
+    if best > 0:
+        before, f_before = path_points[best - 1], 1.0
+    else:
+        f_before = reach(path_points[best], -step_vector, admissible)
+        before = path_points[best] - f_before * step_vector
+    if best + 1 < len(path_points):
+        after, f_after = path_points[best + 1], 1.0
+    else:
+        f_after = reach(path_points[best], step_vector, admissible)
+        after = path_points[best] + f_after * step_vector
+    return np.minimum(before, after), np.maximum(before, after), f_before, f_after

@@ -182,7 +182,12 @@ class Calibration(CalibrationMethod):
                     f"(step {cfg['step']} coded units on the largest effect)")
         finite = [e if not math.isnan(e) else math.inf for e in errors]
         best = int(np.argmin(finite))
-        lo, hi = climb.bracket(coded_points, best, full_step)
+        lo, hi, f_before, f_after = climb.bracket(
+            coded_points, best, full_step, lambda x: self._admissible(self._point(self.factors, dict(zip(names, x)))))
+        for side, fraction in (("before", f_before), ("after", f_after)):
+            if fraction < 1.0:
+                self.notes.append(f"ascent: the response surface's range {side} the best step is {fraction:g} of a "
+                                  "step, so that it stays within the parameters' physical bounds")
         bracket = []
         for i, f in enumerate(self.factors):
             if f.name in moving and abs(full_step[i]) > 1e-12:
