@@ -54,14 +54,11 @@ def bracket(path_points: list[np.ndarray], best: int, step_vector: np.ndarray,
     """Coded low/high around the best point: its neighbours on the path; past an end of the path, one
     step beyond it, halved until the point is admissible (a design must not reach a restitution of 0).
     Also returns the fractions of a step used before and after the best point."""
-    if best > 0:
-        before, f_before = path_points[best - 1], 1.0
-    else:
-        f_before = reach(path_points[best], -step_vector, admissible)
-        before = path_points[best] - f_before * step_vector
-    if best + 1 < len(path_points):
-        after, f_after = path_points[best + 1], 1.0
-    else:
-        f_after = reach(path_points[best], step_vector, admissible)
-        after = path_points[best] + f_after * step_vector
+    def neighbour(sign: int) -> tuple[np.ndarray, float]:
+        if 0 <= best + sign < len(path_points):
+            return path_points[best + sign], 1.0
+        fraction = reach(path_points[best], sign * step_vector, admissible)
+        return path_points[best] + sign * fraction * step_vector, fraction
+
+    (before, f_before), (after, f_after) = neighbour(-1), neighbour(+1)
     return np.minimum(before, after), np.maximum(before, after), f_before, f_after
