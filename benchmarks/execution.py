@@ -103,7 +103,7 @@ def overhead(root: Path, n: int) -> tuple[float, float]:
         decks.append(folder)
     start = time.perf_counter()
     for folder in decks:  # the solver alone, the same command and environment demcal uses
-        code, _ = launch(adapter.command(folder), folder, adapter.environment(), 120)
+        code, _ = launch(adapter.command(folder), folder, adapter.environment(folder), 120)
         assert code == 0
     direct = time.perf_counter() - start
     shutil.rmtree(study / "runs", ignore_errors=True)
@@ -148,7 +148,7 @@ def solver_alone_parallel(root: Path, offset: int) -> tuple[float, float]:
             folders.append(folder)
         start = time.perf_counter()
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda f: launch(adapter.command(f), f, adapter.environment(), 120), folders))
+            list(pool.map(lambda f: launch(adapter.command(f), f, adapter.environment(f), 120), folders))
         times.append(time.perf_counter() - start)
     return times[0], times[1]
 

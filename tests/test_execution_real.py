@@ -241,3 +241,27 @@ def test_a_calibration_killed_mid_stage_resumes_to_the_uninterrupted_summary(tmp
     for part in ("screen", "ascent", "rsm", "calibrated", "verification"):
         assert resumed[part] == expected[part], part
     assert {k: p.stat().st_mtime_ns for k, p in ((d, store / d / "result.json") for d in done)} == done
+
+
+def test_concurrent_liggghts_starts_do_not_break_each_other(tmp_path):
+    """Open MPI's isolated singletons share one session directory unless each run has its own: with it
+    shared, about 2 % of starts at 8 at once fail in orte_init. 240 starts at 8 at once, launched as a
+    run is, must all print their line."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from demcal.runs.runner import launch
+    from demcal.solvers import SOLVERS
+
+    adapter = SOLVERS["liggghts"]
+    folders = []
+    for i in range(240):
+        folder = tmp_path / f"r{i:03d}"
+        folder.mkdir()
+        (folder / adapter.input_file).write_text(f'print "DEMCAL started {i}"\n')
+        folders.append(folder)
+    with ThreadPoolExecutor(8) as pool:
+        codes = list(pool.map(lambda f: launch(adapter.command(f), f, adapter.environment(f), 60)[0], folders))
+    failed = [f.name for f, code in zip(folders, codes) if code != 0 or adapter.failure(f, code)]
+    assert not failed, f"{len(failed)} of 240 starts failed: {(tmp_path / failed[0] / 'stderr.txt').read_text()[-400:]}"
+    assert all(adapter.parse(f).values["started"] == i for i, f in enumerate(folders))
+    assert not any(any(f.glob("ompi.*")) for f in folders)  # Open MPI removed its session directories

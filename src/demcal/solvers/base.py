@@ -4,7 +4,7 @@ executable and its launch prefix in a separate profile read from the environment
 An adapter knows its solver's syntax and output, nothing about designs or calibration. Contract:
 - `version()`: the solver's version string; part of every run key.
 - `render(spec, env, geometry)`: {file name: text} for a run directory (deck or script + meshes).
-- `command(run_dir)`: argv to launch, from the profile; `environment()`: extra variables.
+- `command(run_dir)`: argv to launch, from the profile; `environment(run_dir)`: extra variables.
 - `failure(run_dir, returncode)`: a Failure recognised in the output, or None.
 - `parse(run_dir)`: the run's RawOutput (core/raw.py: named values, series and marked lines, whatever the
   solver's own formats), for the geometry to turn into responses.
@@ -74,7 +74,7 @@ class SolverAdapter(ABC):
     @abstractmethod
     def command(self, run_dir: Path) -> list[str]: ...
 
-    def environment(self) -> dict[str, str]:
+    def environment(self, run_dir: Path) -> dict[str, str]:
         return {}
 
     @abstractmethod

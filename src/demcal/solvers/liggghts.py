@@ -71,11 +71,15 @@ class LiggghtsAdapter(SolverAdapter):
         return [*self.profile.prefix, *stdbuf, self.profile.executable, "-in", self.input_file,
                 "-log", LOG, "-echo", "log"]
 
-    def environment(self) -> dict[str, str]:
+    def environment(self, run_dir: Path) -> dict[str, str]:
         # LIGGGHTS is an MPI program: as an Open MPI singleton it would start an `orted` daemon and listen
         # on TCP ports of every interface (0.0.0.0). One process needs neither: no daemon, shared memory
         # only. Checked from the socket table in tests/test_execution_real.py.
-        return {"OMP_NUM_THREADS": str(solver_threads()), **{k: os.environ.get(k, v) for k, v in MPI_QUIET.items()}}
+        # Every isolated singleton uses the same session directory (<tmp>/ompi.<host>.<uid>/jf.0/1/0) and
+        # removes it at exit, so concurrent runs break each other's start ("orte_init failed", about 2 %
+        # of starts at 8 at once): each run gets its own, inside its run folder (Open MPI empties it).
+        quiet = {**MPI_QUIET, "OMPI_MCA_orte_tmpdir_base": str(run_dir)}
+        return {"OMP_NUM_THREADS": str(solver_threads()), **{k: os.environ.get(k, v) for k, v in quiet.items()}}
 
     def failure(self, run_dir: Path, returncode: int) -> Failure | None:
         texts = [(run_dir / name).read_text(errors="replace") if (run_dir / name).exists() else ""

@@ -89,7 +89,7 @@ class YadeAdapter(SolverAdapter):
     def command(self, run_dir: Path) -> list[str]:
         return [self.profile.python, "-u", self.input_file]
 
-    def environment(self) -> dict[str, str]:
+    def environment(self, run_dir: Path) -> dict[str, str]:
         profile = self.profile
         return {"PYTHONPATH": profile.pypath, "OMP_NUM_THREADS": str(profile.threads),
                 "MPLBACKEND": "Agg", "DISPLAY": ""}
