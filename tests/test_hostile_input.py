@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import stat
-from pathlib import Path
 
 import pytest
 from conftest import BENDING_STUDY, REPO, REPOSE_STUDY, demcal, write_study
