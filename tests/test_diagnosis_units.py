@@ -491,3 +491,41 @@ def test_candidates_are_ranked_by_aic_so_two_parameters_must_earn_their_place(tm
     assert rows["rolling_resistance"]["chi2_after"] < rows["cohesion"]["chi2_after"]
     assert [c["effect"] for c in d["candidates"]][:2] == ["cohesion", "rolling_resistance"]
     assert d["verdict_kind"] == "indistinguishable" and d["indistinguishable"][0]["aic_gap"] > 0
+
+
+def test_the_laboratorys_excess_scatter_over_the_models_seeds_by_hand():
+    from demcal.evaluation.scatter import excess_spread
+    lab = [Element("t", "a", 10.0, 2.0, "N", replicates=5), Element("t", "b", 10.0, 0.5, "N", replicates=5),
+           Element("t", "c", 10.0, 2.0, "N", replicates=1), Element("t", "d", 10.0, 2.0, "N", replicates=5),
+           Element("t", "e", 10.0, 2.0, "N", region="peak", replicates=5)]
+    z = excess_spread(lab, np.array([1.0, 1.0, 1.0, 0.0, 1.0]), np.array([8, 8, 8, 8, 8]))
+    assert z[0] == pytest.approx(math.log(2.0) / math.sqrt(1 / 8 + 1 / 16))
+    assert z[1] == 0.0  # the model scatters more: not penalised
+    assert np.isnan(z[2:]).all()  # one specimen; a deterministic test; a curve region
+
+
+def test_a_laboratory_scattering_beyond_the_model_is_said_beside_the_verdict_not_judged(tmp_path):
+    # the means within noise; the replicates scatter 4x the model's seeds: the verdict stays "nothing" and
+    # says so; a laboratory scattering as the model does adds nothing to it
+    study, sens, cal, hyps, items = _hypotheses(tmp_path, [0.9, -1.2], {"cohesion": (0.25, [0.5, -0.9])},
+                                                {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
+    names = [e.name for e in items]
+    wide = {"excess": True, "chi2": 40.0, "bar": 9.21, "elements": 2, "z": {names[0]: 5.0, names[1]: 3.9},
+            "ratio": {names[0]: 4.0, names[1]: 3.0}}
+    d = analyse(study, sens, cal, hyps, items, wide)
+    assert d["verdict_kind"] == "nothing" and d["scatter"] == wide
+    assert "scatter more than the model's seeds (heap.angle_of_repose_deg 4x" in d["verdict"], d["verdict"]
+    d = analyse(study, sens, cal, hyps, items, {**wide, "excess": False, "chi2": 3.0})
+    assert d["verdict_kind"] == "nothing" and "scatter more" not in d["verdict"]
+
+
+def test_the_replicate_scatter_is_compared_with_the_seed_scatter_pooled_over_the_store(tmp_path):
+    from demcal.diagnosis.spread import replicate_scatter
+    study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
+    items = elements(study)  # 1 deg std over 5 heaps each
+    d = replicate_scatter(study, items, {items[0].name: np.array([20.0, 20.5, 19.5]),
+                                         items[1].name: np.array([20.0, 20.0, 20.0])})
+    # the store is empty: the small heap's own three seeds (sd 0.5, 2 dof); the large heap's agree exactly
+    z = math.log(1.0 / 0.5) / math.sqrt(1 / 8 + 1 / 4)
+    assert d["elements"] == 1 and d["z"] == {items[0].name: pytest.approx(z)} and d["ratio"][items[0].name] == 2.0
+    assert d["chi2"] == pytest.approx(z**2) and not d["excess"]

@@ -184,6 +184,18 @@ class Tie(Record):
 
 
 @dataclass(frozen=True, repr=False)
+class Scatter(Record):
+    """The laboratory's replicate scatter over the model's seeds (diagnosis/spread.py): one-sided z per
+    element and their sum against the 99 % bar; shown beside the verdict, not used to judge."""
+    excess: bool
+    chi2: float
+    bar: float | None  # None: no element could be compared
+    elements: int
+    z: dict[str, float]
+    ratio: dict[str, float]  # laboratory's std over the model's
+
+
+@dataclass(frozen=True, repr=False)
 class Diagnosis(Record):
     KIND: ClassVar[str] = "diagnosis"
     ROWS: ClassVar[str] = "candidates"
@@ -215,6 +227,7 @@ class Diagnosis(Record):
     refused: dict[str, str]  # effects not tried, and why
     failures: list[str]
     runs: RunCount
+    scatter: Scatter | None = optional_field()  # absent from older results
 
 
 # --- versions -----------------------------------------------------------------------------------------

@@ -54,6 +54,7 @@ from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
 from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose,
                     score, unfinished)
+from .spread import replicate_scatter
 from .verdict import analyse, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
@@ -161,6 +162,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
     sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
+    scatter = replicate_scatter(study, items, sens.base_values)  # the store as the sensitivities pooled it
     base_runs = evaluator.count.runs
     probes, probe_runs = _probes(evaluator, study, point, allowed, items, seeds)
     hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]
@@ -169,7 +171,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     _controls(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     confirm_seeds = [CONFIRM_SEED_BASE + i for i in range(1, CONFIRM_FACTOR * len(refit_seeds) + 1)]
     _confirm(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
-    result = analyse(study, sens, calibrated, hypotheses, items)
+    result = analyse(study, sens, calibrated, hypotheses, items, scatter)
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
         _predicted_difference(evaluator, study, point, tie, rows, refit_seeds)

@@ -37,6 +37,13 @@ def diagnosis_markdown(d: dict) -> str:
             lines.append(f"- {effect}: {t['observable']} over {t['condition']} {t['from']:g} -> {t['to']:g}: seen "
                          f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
                          f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
+    s = d.get("scatter")
+    if s and s["elements"]:
+        lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",
+                  f"Excess chi2 {s['chi2']:.3g} on {s['elements']} elements, 99 % bar {s['bar']:.3g}: "
+                  f"{'beyond' if s['excess'] else 'within'} noise.", "",
+                  "| element | lab sd / model sd | z |", "|---|---|---|"]
+        lines += [f"| {name} | {s['ratio'][name]:.3g} | {z:.2f} |" for name, z in s["z"].items()]
     for p in d["indistinguishable"]:
         lines += ["", f"- {p['effects'][0]} and {p['effects'][1]} cannot be told apart (AIC gap {p['aic_gap']:.3g}, "
                   f"chi2 gap {p['chi2_gap']:.3g}); "

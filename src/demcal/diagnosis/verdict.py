@@ -141,7 +141,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
     return row
 
 
-def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items) -> dict:
+def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items, scatter: dict | None = None) -> dict:
     r = sens.residual
     finite = np.isfinite(r)
     names = [e.name for e in items]
@@ -170,6 +170,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
     ties = _ties(study, ranked, items)
     base_row.update({"within_tolerance": within_tolerance, "chi2_bar": bar})
     kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
+    if scatter and scatter["excess"]:
+        verdict += _scatter_note(scatter)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
            "z_now": {names[i]: float(r[i]) for i in range(len(names)) if finite[i]},
            "simulation_std": {names[i]: float(sens.sim_std[i]) for i in range(len(names))},
@@ -177,6 +179,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items)
            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
            "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
+           **({"scatter": scatter} if scatter is not None else {}),
            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
                                         for j, u in enumerate(calibrated)}}
     out["verdict"] = tie_text(out)
@@ -282,3 +285,13 @@ def tie_text(d: dict) -> str:
         parts.append(f"{'the study already has ' if already else 'add '}{t['separating_tests'][0]}{shown}"
                      + ("; no other test in the library is declared to separate them" if already else ""))
     return template.replace("{separating}", "; " + "; ".join(parts))
+
+
+def _scatter_note(scatter: dict) -> str:
+    """What the verdict adds when the laboratory's replicates scatter beyond the model's seeds (spread.py)."""
+    worst = sorted(scatter["z"].items(), key=lambda kv: -kv[1])[:3]
+    shown = ", ".join(f"{name} {scatter['ratio'][name]:.2g}x" for name, z in worst if z > 0)
+    return (f" The laboratory's replicates scatter more than the model's seeds ({shown}; excess chi2 "
+            f"{scatter['chi2']:.3g} on {scatter['elements']} elements against the 99 % bar {scatter['bar']:.3g}): "
+            "the diagnosis judges the means, not the scatter; a strength scatter or a size spread would show "
+            "there, and so would specimens prepared less alike than the model's.")

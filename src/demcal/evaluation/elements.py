@@ -32,6 +32,7 @@ class Element:
     region: str = ""  # "" for a scalar
     x: tuple[float, ...] = ()  # the measured abscissae of the region (curves)
     std_assumed: bool = False  # a curve without a stated std
+    replicates: int = 0  # the laboratory's specimens behind a scalar's value and std (0: not stated, a curve)
 
     @property
     def name(self) -> str:
@@ -62,7 +63,7 @@ def elements(study: Study, names: list[tuple[str, str]] | None = None) -> list[E
             if names is not None and (test.name, observable) not in names:
                 continue
             if isinstance(m, ScalarMeasurement):
-                out.append(Element(test.name, observable, m.value, m.std, units[observable]))
+                out.append(Element(test.name, observable, m.value, m.std, units[observable], replicates=m.n))
             elif isinstance(m, CurveMeasurement):
                 x, y = np.asarray(m.x_values), np.asarray(m.y_values)
                 for region, idx in regions(x, y):

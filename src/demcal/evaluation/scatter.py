@@ -94,3 +94,24 @@ def seed_noise(sens, seeds: int = 0) -> np.ndarray:
     """Seed noise of a simulated mean over the replicates (or over `seeds` seeds), in units of each
     element's sigma."""
     return sens.sim_std / math.sqrt(seeds or sens.replicates) / sens.sigma
+
+
+SPREAD_RELATIVE_FLOOR = 1e-3  # a model scatter below this fraction of the value is a deterministic test's
+
+
+def excess_spread(items: list[Element], model_std: np.ndarray, model_dof: np.ndarray) -> np.ndarray:
+    """Per element, how far the laboratory's replicates scatter beyond the model's seeds: the one-sided z
+    of ln(s_lab / s_model), whose standard error is sqrt(1/(2 dof_lab) + 1/(2 dof_model)) (the log of a
+    sample standard deviation), 0 where the model scatters as much or more. NaN where the two cannot be compared: a curve region, a
+    laboratory value without two replicates or with no scatter, a model without two seeds, or a
+    deterministic test (the model's seeds agree within SPREAD_RELATIVE_FLOOR of the value: the laboratory's
+    scatter there is its reading, not its specimens)."""
+    z = np.full(len(items), math.nan)
+    for i, e in enumerate(items):
+        s_model, dof = float(model_std[i]), int(model_dof[i])
+        if (e.region or e.replicates < 2 or not e.measured_std > 0 or dof < 1
+                or not s_model > SPREAD_RELATIVE_FLOOR * max(abs(e.measured), 1e-300)):
+            continue
+        se = math.sqrt(1.0 / (2 * (e.replicates - 1)) + 1.0 / (2 * dof))
+        z[i] = max(0.0, math.log(e.measured_std / s_model) / se)
+    return z
