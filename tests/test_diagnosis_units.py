@@ -521,10 +521,12 @@ def test_a_laboratory_scattering_beyond_the_model_is_said_beside_the_verdict_not
 
 def test_the_replicate_scatter_is_compared_with_the_seed_scatter_pooled_over_the_store(tmp_path):
     from demcal.diagnosis.spread import replicate_scatter
+    from demcal.evaluation.scatter import pooled
     study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
     items = elements(study)  # 1 deg std over 5 heaps each
-    d = replicate_scatter(study, items, {items[0].name: np.array([20.0, 20.5, 19.5]),
-                                         items[1].name: np.array([20.0, 20.0, 20.0])})
+    scatter = pooled(study, items, {items[0].name: np.array([20.0, 20.5, 19.5]),
+                                    items[1].name: np.array([20.0, 20.0, 20.0])})
+    d = replicate_scatter(items, scatter.std, scatter.dof)
     # the store is empty: the small heap's own three seeds (sd 0.5, 2 dof); the large heap's agree exactly
     z = math.log(1.0 / 0.5) / math.sqrt(1 / 8 + 1 / 4)
     assert d["elements"] == 1 and d["z"] == {items[0].name: pytest.approx(z)} and d["ratio"][items[0].name] == 2.0

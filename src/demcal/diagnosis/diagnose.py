@@ -162,7 +162,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
     sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
-    scatter = replicate_scatter(study, items, sens.base_values)  # the store as the sensitivities pooled it
+    scatter = replicate_scatter(items, sens.sim_std, sens.sim_dof)  # the pool every sigma of the diagnosis uses
     base_runs = evaluator.count.runs
     probes, probe_runs = _probes(evaluator, study, point, allowed, items, seeds)
     hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]

@@ -21,21 +21,19 @@ import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
 from ..evaluation.elements import Element
-from ..evaluation.scatter import excess_spread, pooled
-from ..study import Study
+from ..evaluation.scatter import excess_spread
 
 SPREAD_QUANTILE = 0.99
 
 
-def replicate_scatter(study: Study, items: list[Element], base_values: dict[str, np.ndarray]) -> dict:
-    """Per element, the laboratory's std over the model's (pooled over the store) and the one-sided z;
-    their sum against the 99 % bar, as plain data."""
-    scatter = pooled(study, items, base_values)
-    z = excess_spread(items, scatter.std, scatter.dof)
+def replicate_scatter(items: list[Element], model_std: np.ndarray, model_dof: np.ndarray) -> dict:
+    """Per element, the laboratory's std over the model's (the seed scatter pooled over the store, with its
+    degrees of freedom) and the one-sided z; their sum against the 99 % bar, as plain data."""
+    z = excess_spread(items, model_std, model_dof)
     compared = np.isfinite(z)
     n = int(compared.sum())
     chi2 = float(np.sum(z[compared] ** 2))
     bar = float(chi2_dist.ppf(SPREAD_QUANTILE, n)) if n else None
     return {"excess": bool(bar is not None and chi2 > bar), "chi2": chi2, "bar": bar, "elements": n,
             "z": {e.name: float(v) for e, v in zip(items, z) if math.isfinite(v)},
-            "ratio": {e.name: e.measured_std / float(s) for e, s, v in zip(items, scatter.std, z) if math.isfinite(v)}}
+            "ratio": {e.name: e.measured_std / float(s) for e, s, v in zip(items, model_std, z) if math.isfinite(v)}}

@@ -102,10 +102,10 @@ SPREAD_RELATIVE_FLOOR = 1e-3  # a model scatter below this fraction of the value
 def excess_spread(items: list[Element], model_std: np.ndarray, model_dof: np.ndarray) -> np.ndarray:
     """Per element, how far the laboratory's replicates scatter beyond the model's seeds: the one-sided z
     of ln(s_lab / s_model), whose standard error is sqrt(1/(2 dof_lab) + 1/(2 dof_model)) (the log of a
-    sample standard deviation), 0 where the model scatters as much or more. NaN where the two cannot be compared: a curve region, a
-    laboratory value without two replicates or with no scatter, a model without two seeds, or a
-    deterministic test (the model's seeds agree within SPREAD_RELATIVE_FLOOR of the value: the laboratory's
-    scatter there is its reading, not its specimens)."""
+    sample standard deviation), 0 where the model scatters as much or more. NaN where the two cannot be
+    compared: a curve region, a laboratory value without two replicates or with no scatter, a model without
+    two seeds, or a deterministic test (the model's seeds agree within SPREAD_RELATIVE_FLOOR of the value:
+    the laboratory's scatter there is its reading, not its specimens)."""
     z = np.full(len(items), math.nan)
     for i, e in enumerate(items):
         s_model, dof = float(model_std[i]), int(model_dof[i])

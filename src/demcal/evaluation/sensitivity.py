@@ -76,6 +76,7 @@ class Sensitivity:
     jacobian: np.ndarray  # d mean / d x (scaled units), per element and unknown
     jacobian_se: np.ndarray  # its standard error
     failures: list[str]
+    sim_dof: np.ndarray | None = None  # per element: the degrees of freedom of sim_std (None: not pooled)
 
     @property
     def replicates(self) -> int:
@@ -118,12 +119,13 @@ def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns
             if change is not None:
                 jac[i, j], se[i, j] = change[0] / u.step, change[1] / abs(u.step)
     mean = element_means(base_values, items)
-    sim_std = pooled(study, items, base_values).std  # every point of the store, these included
+    scatter = pooled(study, items, base_values)  # every point of the store, these included
+    sim_std = scatter.std
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
     sigma = np.maximum(np.sqrt(meas_std**2 + sim_std**2), floor)
     failures = sorted({f for r in results for f in failures_of(r)})
-    return Sensitivity(items, unknowns, base_values, mean, sim_std, sigma, jac, se, failures)
+    return Sensitivity(items, unknowns, base_values, mean, sim_std, sigma, jac, se, failures, scatter.dof)
 
 
 def resolved(sens: Sensitivity, j: int) -> bool:
@@ -166,8 +168,8 @@ def measure_resolved(evaluator: Evaluator, study: Study, base: dict[str, float],
         jac, se, now = sens.jacobian.copy(), sens.jacobian_se.copy(), list(sens.unknowns)
         for k, (j, g) in enumerate(weak.items()):
             jac[:, j], se[:, j], now[j] = again.jacobian[:, k], again.jacobian_se[:, k], g
-        sens = replace(sens, unknowns=now, jacobian=jac, jacobian_se=se, sim_std=again.sim_std, sigma=again.sigma,
-                       failures=sorted(set(sens.failures) | set(again.failures)))
+        sens = replace(sens, unknowns=now, jacobian=jac, jacobian_se=se, sim_std=again.sim_std, sim_dof=again.sim_dof,
+                       sigma=again.sigma, failures=sorted(set(sens.failures) | set(again.failures)))
 
 
 @dataclass
