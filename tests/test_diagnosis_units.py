@@ -129,7 +129,7 @@ def test_two_refits_closer_than_the_refits_resolve_are_a_tie(tmp_path):
     # of their noise, but a refit stops once the further gain it predicts is below chi2_99(1) = 6.63, so a
     # gap below that may be only where each refit stopped: a tie; a gap above it is an answer
     probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
-    close = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [1.45, -1.2])}  # AIC gap 3.4 + 2
+    close = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [1.45, 1.2])}  # AIC gap 3.4 + 2
     d = _case(tmp_path / "close", [-6.0, -6.0], close, probes, sim_std=0.3)
     rows = {c["effect"]: c for c in d["candidates"]}
     gap = rows["rolling_resistance"]["aic"] - rows["cohesion"]["aic"]
@@ -137,9 +137,41 @@ def test_two_refits_closer_than_the_refits_resolve_are_a_tie(tmp_path):
     assert max(3.84, noise) < gap < 6.63, (gap, noise)
     assert d["verdict_kind"] == "indistinguishable", d["verdict"]
     assert d["indistinguishable"][0]["effects"] == ["cohesion", "rolling_resistance"]
-    apart = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [2.0, -1.8])}  # AIC gap 7.1 + 2
+    apart = {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [2.0, 1.8])}  # AIC gap 7.1 + 2
     d = _case(tmp_path / "apart", [-6.0, -6.0], apart, probes, sim_std=0.3)
     assert d["verdict_kind"] == "missing" and "Most likely missing: cohesion" in d["verdict"], d["verdict"]
+
+
+def test_of_two_refits_within_noise_the_one_that_leaves_the_trend_of_the_means_is_set_apart(tmp_path):
+    # the specimens' scatter (sigma 1.1 deg) cannot tell the two refits apart by chi2, and the 2-seed probes
+    # show no trend (the same shift on both heaps, se 2 deg); the means can: 5 replicates and 3 seeds give each end a
+    # standard error of 0.53 deg, and rolling resistance's refit leaves the small heap 1.7 deg too flat and
+    # the large one 1.7 deg too steep
+    probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
+    study, sens, cal, hyps, items = _hypotheses(
+        tmp_path / "a", [-8.0, -4.0], {"cohesion": (0.8, [0.3, -0.3]), "rolling_resistance": (0.8, [-1.5, 1.5])},
+        probes)
+    for h in hyps[1:]:
+        h.probe.se[:] = 2.0
+    d = analyse(study, sens, cal, hyps, items)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    gap = rows["rolling_resistance"]["aic"] - rows["cohesion"]["aic"]
+    assert gap < 6.63 and rows["rolling_resistance"]["matches_trends"] and rows["rolling_resistance"]["plausible"]
+    (left,) = rows["rolling_resistance"]["trends"]
+    assert left["after_refit"] == pytest.approx(3.0 * math.sqrt(1.25)) and left["left_after_refit"]
+    assert left["after_refit_sd"] == pytest.approx(math.sqrt(2 * (1 / 5 + 0.25 / 3)))
+    assert rows["cohesion"]["reproduces_trends"] and not rows["rolling_resistance"]["reproduces_trends"]
+    assert d["verdict_kind"] == "missing" and "Most likely missing: cohesion" in d["verdict"], d["verdict"]
+    assert d["set_apart_by_trend"] == ["rolling_resistance"] and "leaves the trend" in d["verdict"]
+    # the mirror: the same fit, the other effect reproducing the trend, is the answer even though it ranks second
+    d = _case(tmp_path / "b", [-8.0, -4.0], {"cohesion": (0.8, [1.5, -1.5]), "rolling_resistance": (0.8, [0.6, 0.6])},
+              probes)
+    assert d["verdict_kind"] == "missing" and "Most likely missing: rolling_resistance" in d["verdict"], d["verdict"]
+    assert [c["effect"] for c in d["candidates"]][0] == "rolling_resistance"
+    # both leave the trend: it separates nothing, and they stay a tie
+    d = _case(tmp_path / "c", [-8.0, -4.0], {"cohesion": (0.8, [1.2, -1.2]), "rolling_resistance": (0.8, [-1.5, 1.5])},
+              probes)
+    assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
 
 
 def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise_bar(tmp_path):
@@ -147,14 +179,14 @@ def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise
     # resistance does not by itself, but it improves the fit by AIC and chi2_95 and lies within noise of
     # cohesion: the data cannot say which; an alternative that explains nothing does not tie
     probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
-    d = _case(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [1.5, -1.5])},
+    d = _case(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [1.5, 1.5])},
               probes, sim_std=2.0)
     rows = {c["effect"]: c for c in d["candidates"]}
     assert rows["cohesion"]["beyond_noise"] and not rows["rolling_resistance"]["beyond_noise"]
     assert rows["rolling_resistance"]["plausible"]
     assert d["verdict_kind"] == "indistinguishable", d["verdict"]
     assert d["indistinguishable"][0]["effects"] == ["cohesion", "rolling_resistance"]
-    d = _case(tmp_path / "b", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [3.0, -2.5])},
+    d = _case(tmp_path / "b", [-6.0, -6.0], {"cohesion": (0.8, [0.4, -0.3]), "rolling_resistance": (0.8, [3.0, 2.5])},
               probes, sim_std=2.0)
     assert d["verdict_kind"] == "missing" and not d["indistinguishable"], d["verdict"]
 
@@ -322,13 +354,15 @@ def test_trend_across_conditions_is_judged_in_the_unit(tmp_path):
     items = elements(study)
     # the small heap's measured scatter is 4x larger: z shrinks while the residual in degrees does the opposite
     rows = [{"test": "heap", "observable": "angle_of_repose_deg", "region": "", "z": -2.0, "residual": -8.0,
-             "measured_std": 4.0, "simulated_std": 0.0, "unit": "deg"},
+             "measured_std": 4.0, "simulated_std": 0.5, "replicates": 2, "unit": "deg"},
             {"test": "heap_big", "observable": "angle_of_repose_deg", "region": "", "z": -4.0, "residual": -4.0,
-             "measured_std": 1.0, "simulated_std": 0.0, "unit": "deg"}]
+             "measured_std": 1.0, "simulated_std": 0.5, "replicates": 2, "unit": "deg"}]
     (trend,) = _trends(study, rows, items)
     assert trend["conditions"] == ["cylinder_radius_mm", "particle_count"]
     assert trend["residual_change"] == pytest.approx(4.0) and trend["z_change"] == pytest.approx(-2.0)
-    assert trend["residual_change_sd"] == pytest.approx(math.sqrt(17.0)) and not trend["trend"]
+    # a difference of means: each end's standard error (5 laboratory replicates, 2 seeds), not one specimen's
+    # scatter; with the latter (sqrt(17 + 0.5) = 4.2 deg) the 4 deg change would be hidden
+    assert trend["residual_change_sd"] == pytest.approx(math.sqrt(16 / 5 + 0.125 + 1 / 5 + 0.125)) and trend["trend"]
     assert "15 -> 20" in trend["text"] and "deg" in trend["text"]
 
 

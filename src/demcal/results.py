@@ -119,7 +119,10 @@ class CandidateTrend(Record):
     significant: bool
     produced: float  # the change the candidate's probes produce, in unit
     produced_sd: float
-    matches: bool
+    matches: bool  # its probes do not push the seen trend further the wrong way
+    after_refit: float | None = optional_field()  # the residual's change at its refitted point, in unit
+    after_refit_sd: float | None = optional_field()  # its standard error (the means' at both ends)
+    left_after_refit: bool | None = optional_field()  # beyond 2 of them: the refit leaves the trend
 
 
 @dataclass(frozen=True, repr=False)
@@ -168,6 +171,7 @@ class Candidate(Hypothesis):
     not_run_on: list[str]
     probe: dict
     fixes: list[str]  # failing elements within 2 sd after its refit
+    reproduces_trends: bool | None = optional_field()  # its refit leaves no trend across conditions
 
 
 @dataclass(frozen=True, repr=False)
@@ -228,6 +232,7 @@ class Diagnosis(Record):
     failures: list[str]
     runs: RunCount
     scatter: Scatter | None = optional_field()  # absent from older results
+    set_apart_by_trend: list[str] | None = optional_field()  # within noise of the answer, but leave a trend
 
 
 # --- versions -----------------------------------------------------------------------------------------

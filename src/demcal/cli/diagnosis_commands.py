@@ -68,7 +68,9 @@ def cmd_diagnose(args) -> int:
         print("       refitted: " + ", ".join(f"{n} = {v:.3g}" for n, v in {**c.parameters, **c.recalibrated}.items()))
         for t in c.trends:
             print(f"       trend {t.observable} over {t.condition}: seen {t.seen:+.3g} ± {t.seen_sd:.2g} "
-                  f"{t.unit}, produced {t.produced:+.3g} ± {t.produced_sd:.2g}")
+                  f"{t.unit}, produced {t.produced:+.3g} ± {t.produced_sd:.2g}"
+                  + (f", after its refit {t.after_refit:+.3g} ± {t.after_refit_sd:.2g}"
+                     + (" (left)" if t.left_after_refit else "") if t.after_refit is not None else ""))
     for p in d.indistinguishable:
         print(f"  {p.effects[0]} and {p.effects[1]} cannot be told apart with these tests (AIC gap "
               f"{p.aic_gap:.3g}, chi2 gap {p.chi2_gap:.3g}); would separate them: "

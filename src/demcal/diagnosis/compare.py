@@ -4,8 +4,9 @@ For each element: measured ± std, simulated mean ± seed scatter (pooled over t
 same test: evaluation/scatter.py), residual, relative error and z = residual / sqrt(std_meas^2 +
 std_sim^2). For curves, the RMSE on the measured abscissae and the region where the model departs most.
 Across tests of one geometry that differ in their conditions (confining pressures, heap sizes, speeds),
-the trend of the residual with the condition, in the observable's unit with its uncertainty. "Where it
-fails" lists every |z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
+the trend of the residual with the condition, in the observable's unit with its uncertainty (the standard
+errors of the means at both ends: a trend is a difference of means). "Where it fails" lists every
+|z| > 2, worst first. Written to STUDY/diagnosis/compare.json and compare.md.
 """
 from __future__ import annotations
 
@@ -45,6 +46,14 @@ def element_row(e: Element, values: np.ndarray, pooled_std: float | None = None,
             "replicates": n, "residual": residual,
             "relative_error": abs(residual) / abs(e.measured) if e.measured else math.nan, "z": z,
             "std_assumed": e.std_assumed}
+
+
+def mean_se(measured_std: float, n: int, sim_std: float, seeds: int) -> float:
+    """The standard error of one element's residual (simulated mean - measured mean): the laboratory's
+    std over its n replicates and the seed scatter over the model's seeds. A trend across conditions is
+    a difference of such means, so this, not one specimen's scatter (the sigma of z), is its uncertainty:
+    with five replicates a specimen's scatter overstates it by more than two."""
+    return math.sqrt(measured_std**2 / max(n, 1) + sim_std**2 / max(seeds, 1))
 
 
 def weighted_error(rows: list[dict]) -> dict:
@@ -120,8 +129,8 @@ def trend_groups(study: Study, items: list[Element]) -> list[dict]:
 
 def _trends(study: Study, rows: list[dict], items: list[Element]) -> list[dict]:
     """The residual (simulated - measured, in the observable's unit) against each numeric condition that
-    varies across tests of one geometry, first to last, with its uncertainty: the combined standard
-    deviations of both ends. z is shown too, but a trend is judged in the unit: a larger measured
+    varies across tests of one geometry, first to last, with its uncertainty: the standard errors of the
+    means at both ends (`mean_se`). z is shown too, but a trend is judged in the unit: a larger measured
     scatter at one end shrinks its z without changing what the model gets wrong."""
     out = []
     for g in trend_groups(study, items):
@@ -129,8 +138,8 @@ def _trends(study: Study, rows: list[dict], items: list[Element]) -> list[dict]:
         if not (math.isfinite(first["residual"]) and math.isfinite(last["residual"])):
             continue
         change = last["residual"] - first["residual"]
-        sd = math.hypot(math.hypot(first["measured_std"], first["simulated_std"]),
-                        math.hypot(last["measured_std"], last["simulated_std"]))
+        ends = [(row, items[i].replicates) for row, i in ((first, g["order"][0]), (last, g["order"][-1]))]
+        sd = math.hypot(*(mean_se(row["measured_std"], n, row["simulated_std"], row["replicates"]) for row, n in ends))
         unit = first["unit"]
         pts = [rows[i] for i in g["order"]]
         out.append({"geometry": g["geometry"], "condition": g["condition"], "observable": g["observable"],

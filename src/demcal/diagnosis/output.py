@@ -32,11 +32,14 @@ def diagnosis_markdown(d: dict) -> str:
     lines += ["", f"Baseline: AIC {b['aic']:.3g}, BIC {b['bic']:.3g}."]
     trends = [(c["effect"], t) for c in d["candidates"] for t in c["trends"]]
     if trends:
-        lines += ["", "## Trends across conditions (residual change, first to last, in the unit)", ""]
+        lines += ["", "## Trends across conditions (residual change, first to last, in the unit; ± the means' "
+                  "standard error)", ""]
         for effect, t in trends:
             lines.append(f"- {effect}: {t['observable']} over {t['condition']} {t['from']:g} -> {t['to']:g}: seen "
                          f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
-                         f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}")
+                         f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}"
+                         + (f"; after its refit {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} {t['unit']}"
+                            + (" (the trend is left)" if t["left_after_refit"] else "") if "after_refit" in t else ""))
     s = d.get("scatter")
     if s and s["elements"]:
         lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",

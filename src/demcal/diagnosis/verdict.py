@@ -14,7 +14,7 @@ from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..solvers import solvers_running
 from ..study import Study
-from .compare import trend_groups
+from .compare import mean_se, trend_groups
 from .probes import moot_tests, setting
 from .refit import REFIT_RESOLUTION, Hypothesis
 
@@ -27,6 +27,9 @@ WITHIN_NOISE_QUANTILE = 0.99
 # noise, or less than the refits resolve (refit.REFIT_RESOLUTION: a refit stops once the further gain it
 # predicts is below it, so a smaller gap between two refits may be only where each stopped)
 TIE_Z = 3.0
+# a residual trend across conditions (a difference of means, in the unit) is a trend beyond this many of
+# its standard errors, as compare.py marks one
+TREND_Z = 2.0
 
 
 def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]:
@@ -47,25 +50,41 @@ def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]
     return [(name, text) for _, name, text in sorted(out)]
 
 
-def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndarray) -> list[dict]:
-    """Per trend group: the residual trend seen at the calibrated point (unit, sd) and the one the
-    candidate produces in its probes at `magnitude`; matches when it pushes against the seen one."""
+def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndarray, best) -> list[dict]:
+    """Per trend group: the residual trend seen at the calibrated point (unit, standard error of the
+    means), the one the candidate produces in its probes at `magnitude`, and the one left after its refit
+    (real runs on fresh seeds). It fails to match when its probes push the seen trend further the wrong
+    way (beyond 2 sd of both); it leaves the trend when the residual after its refit still changes by
+    more than TREND_Z of its standard error."""
     out = []
-    resid = sens.mean - np.array([e.measured for e in items])
+    measured = np.array([e.measured for e in items])
+    resid = sens.mean - measured
+    now = sens.replicates
+
+    def se(i: int, seeds: int) -> float:
+        return mean_se(items[i].measured_std, items[i].replicates, float(sens.sim_std[i]), seeds)
+
     for g in groups:
         a, b = g["order"][0], g["order"][-1]
         seen = float(resid[b] - resid[a])
-        sd = float(math.hypot(sens.sigma[a], sens.sigma[b]))
+        sd = math.hypot(se(a, now), se(b, now))
         shift = probe.at(magnitude) if probe is not None else np.zeros(len(items))
         produced = float(shift[b] - shift[a])
-        se = probe.se_at(magnitude) if probe is not None else np.zeros(len(items))
-        produced_sd = float(math.hypot(se[a], se[b]))
-        significant = abs(seen) > 2.0 * sd
-        matches = (not significant) or (produced * seen < 0 and abs(produced) > 2.0 * produced_sd)
-        out.append({"condition": g["condition"], "observable": g["observable"], "unit": items[a].unit,
-                    "from": g["values"][0], "to": g["values"][-1], "seen": seen, "seen_sd": sd,
-                    "significant": bool(significant), "produced": produced, "produced_sd": produced_sd,
-                    "matches": bool(matches)})
+        probe_se = probe.se_at(magnitude) if probe is not None else np.zeros(len(items))
+        produced_sd = float(math.hypot(probe_se[a], probe_se[b]))
+        significant = abs(seen) > TREND_Z * sd
+        wrong_way = significant and produced * seen > 0 and abs(produced) > 2.0 * produced_sd
+        row = {"condition": g["condition"], "observable": g["observable"], "unit": items[a].unit,
+               "from": g["values"][0], "to": g["values"][-1], "seen": seen, "seen_sd": sd,
+               "significant": bool(significant), "produced": produced, "produced_sd": produced_sd,
+               "matches": not wrong_way}
+        if best is not None and np.isfinite(best.z[[a, b]]).all():
+            left = best.z * sens.sigma  # the residual in the unit at the refitted point (z = residual / sigma)
+            seeds = best.seeds or now
+            after, after_sd = float(left[b] - left[a]), math.hypot(se(a, seeds), se(b, seeds))
+            row.update({"after_refit": after, "after_refit_sd": after_sd,
+                        "left_after_refit": bool(abs(after) > TREND_Z * after_sd)})
+        out.append(row)
     return out
 
 
@@ -112,7 +131,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
     noise_sd = math.hypot(ref.sd_0, own_sd)
     threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
     seen = h.probe.seen(items)
-    trends = _trend_signatures(ref.groups, items, sens, h.probe, magnitude)
+    trends = _trend_signatures(ref.groups, items, sens, h.probe, magnitude, best)
     beyond = bool(reduction > threshold and seen.any())
     # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
     # alone (the seed-noise bar asks whether anything is missing, not which)
@@ -130,6 +149,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
         "chi2_own_noise_sd": own_sd,
         "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
         "matches_trends": all(t["matches"] for t in trends), "trends": trends,
+        "reproduces_trends": not any(t.get("left_after_refit", False) for t in trends),
         "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
         "not_run_on": sorted(moot_tests(study, h.name)),
         "probe": {"magnitudes": h.probe.magnitudes.tolist(),
@@ -167,9 +187,13 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     ranked = [_candidate_row(study, h, items, calibrated, sens, ref) for h in hypotheses[1:]]
     # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
     ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
-    ties = _ties(study, ranked, items)
+    best, tied, set_apart = _leader(ranked)
+    if best is not None:
+        ranked.remove(best)
+        ranked.insert(0, best)
+    ties = _ties(study, best, tied, items) if best is not None else []
     base_row.update({"within_tolerance": within_tolerance, "chi2_bar": bar})
-    kind, verdict = _verdict(within_noise, ranked, ties, failing, base_row)
+    kind, verdict = _verdict(within_noise, ranked, best, ties, set_apart, failing, base_row)
     if scatter and scatter["excess"]:
         verdict += _scatter_note(scatter)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
@@ -178,7 +202,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
            "sigma": {names[i]: float(sens.sigma[i]) for i in range(len(names))},
            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
-           "candidates": ranked, "indistinguishable": ties, "verdict_template": verdict, "verdict_kind": kind,
+           "candidates": ranked, "indistinguishable": ties, "set_apart_by_trend": [c["effect"] for c in set_apart],
+           "verdict_template": verdict, "verdict_kind": kind,
            **({"scatter": scatter} if scatter is not None else {}),
            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
                                         for j, u in enumerate(calibrated)}}
@@ -186,38 +211,60 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     return out
 
 
-def _ties(study: Study, ranked: list[dict], items) -> list[dict]:
-    """The best candidate beyond noise that matches the trends, and every other candidate that matches
-    them, improves the fit plausibly (AIC and chi2_95 of its parameters: `plausible`) and lies within
-    noise of it, or within what the refits resolve: the data cannot tell them apart, whether or not the
-    other clears the bar of "something is missing" by itself."""
+def _close(best: dict, other: dict) -> bool:
+    """Within noise of each other: the AIC gap (chi2 and 2 per parameter) against the seed noise of the two
+    refit chi2 values alone (the baseline's noise enters each candidate's bar of "beyond noise", not their
+    difference), or below what the refits resolve."""
+    gap = other["aic"] - best["aic"]
+    return gap < max(REFIT_RESOLUTION, TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"]))
+
+
+def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
+    """The answer, the candidates tied with it, and those the trends set apart. The first candidate beyond
+    noise that matches the trends leads; every other that matches them, improves the fit plausibly (AIC and
+    chi2_95 of its parameters: `plausible`) and lies within noise of it is tied, whether or not it clears
+    the bar of "something is missing" by itself. Among the tied, a candidate whose refit leaves a trend
+    across conditions that another's refit does not is set apart: the chi2 of the specimens' scatter
+    cannot tell them apart, the trend of the means can (a cohesive powder steepens its small heap more,
+    rolling resistance its large one)."""
     leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     if not leaders:
-        return []
-    best, out = leaders[0], []
+        return None, [], []
+    best = leaders[0]
+    group = [best] + [o for o in ranked if o is not best and o["matches_trends"] and o["plausible"] and _close(best, o)]
+    keep = [c for c in group if c["reproduces_trends"]]
+    if not keep or len(keep) == len(group):
+        return best, group[1:], []
+    best = keep[0]
+    return best, [o for o in keep[1:] if _close(best, o)], [c for c in group if not c["reproduces_trends"]]
+
+
+def _ties(study: Study, best: dict, tied: list[dict], items) -> list[dict]:
+    """Each tied candidate against the answer, with the tests that would separate them."""
+    out = []
     used = {test.geometry for test in study.tests.values()}
-    for other in ranked:
-        if other is best or not (other["matches_trends"] and other["plausible"]):
-            continue
-        # the AIC gap (chi2 and 2 per parameter), against the seed noise of the two refit chi2 values alone:
-        # the baseline's noise enters each candidate's bar of "beyond noise", not their difference
-        gap = other["aic"] - best["aic"]
-        if gap < max(REFIT_RESOLUTION, TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"])):
-            za, zb = best["z_after"], other["z_after"]
-            diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
-            measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
-            out.append({"effects": [best["effect"], other["effect"]], "aic_gap": gap,
-                        "chi2_gap": other["chi2_after"] - best["chi2_after"],
-                        "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
-                        "moved_by_one_only": measured,
-                        "separating": separating_geometries(study, best["effect"], other["effect"])})
-            out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
-            out[-1]["separating_used"] = [name in used for name, _ in out[-1]["separating"]]
+    for other in tied:
+        za, zb = best["z_after"], other["z_after"]
+        diff = {e.name: (za[e.name] - zb[e.name]) for e in items if e.name in za and e.name in zb}
+        measured = sorted(set(best["reveals_measured"]) ^ set(other["reveals_measured"]))
+        out.append({"effects": [best["effect"], other["effect"]], "aic_gap": other["aic"] - best["aic"],
+                    "chi2_gap": other["chi2_after"] - best["chi2_after"],
+                    "largest_z_difference": max(diff.items(), key=lambda kv: abs(kv[1]), default=(None, 0.0)),
+                    "moved_by_one_only": measured,
+                    "separating": separating_geometries(study, best["effect"], other["effect"])})
+        out[-1]["separating_tests"] = [text for _, text in out[-1]["separating"]]
+        out[-1]["separating_used"] = [name in used for name, _ in out[-1]["separating"]]
     return out
 
 
-def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: list[str],
-             baseline: dict) -> tuple[str, str]:
+def _left_trends(c: dict) -> str:
+    return "; ".join(f"{t['observable']} residual changes {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} "
+                     f"{t['unit']} as {t['condition']} goes {t['from']:g} -> {t['to']:g}"
+                     for t in c["trends"] if t.get("left_after_refit"))
+
+
+def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: list[dict], set_apart: list[dict],
+             failing: list[str], baseline: dict) -> tuple[str, str]:
     note = ""
     if not baseline["converged"]:
         note = (f" The calibration was not at a local optimum: refitting its own parameters lowered chi2 from "
@@ -225,11 +272,10 @@ def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: 
                 f"against that refit. To go on from that refit, give each calibrated parameter its value as the "
                 f"start of its range ({', '.join(f'{k} start = {v:.4g}' for k, v in baseline['recalibrated'].items())}) "
                 "and run `demcal calibrate` again (it starts where the ranges say).")
-    real = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     wrong_trend = [c["effect"] for c in ranked if c["beyond_noise"] and not c["matches_trends"]]
     trend_note = (f" {', '.join(wrong_trend)} would lower the error but pushes the trend across conditions the "
                   "wrong way, so it is not the answer." if wrong_trend else "")
-    if not real:
+    if best is None:
         if within_noise:
             return "nothing", ("The misfit is within noise: nothing is missing (no candidate reduces the error "
                                "beyond noise)." + trend_note + note)
@@ -243,20 +289,25 @@ def _verdict(within_noise: bool, ranked: list[dict], ties: list[dict], failing: 
         return "outside", ("No candidate reduces the error beyond noise, although the misfit exceeds it"
                            + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the "
                            "tests' conditions, or the misfit needs an effect outside the registry." + trend_note + note)
-    best = real[0]
     text = (f"Most likely missing: {best['effect']} (explains {best['fraction_explained']:.0%} of the misfit; "
             f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
             f"{baseline['chi2_best']:.3g} without it)")
+    apart = "".join(f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
+                    f"leaves the trend across conditions: {_left_trends(c)} (real runs, standard errors of the "
+                    f"means), where {best['effect']} leaves none beyond {TREND_Z:g} of them." for c in set_apart)
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
         text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
                 f"chi2 within noise of each other)")
-        return "indistinguishable", text + "{separating}." + trend_note + note
+        return "indistinguishable", text + "{separating}." + apart + trend_note + note
     if not best["within_noise_after"]:
         text += ("; it explains only part of the misfit: after it, "
                  + ", ".join(f"{k} (z {v:+.1f})" for k, v in best["z_after"].items() if abs(v) > 2.0)
                  + " still exceed noise, so more is missing or the tests' conditions differ")
-    return "missing", text + "." + trend_note + note
+    if not best["reproduces_trends"]:
+        text += (f"; after its refit the residual still changes across conditions ({_left_trends(best)}), so "
+                 "more is missing or the tests' conditions differ")
+    return "missing", text + "." + apart + trend_note + note
 
 
 def tie_text(d: dict) -> str:
