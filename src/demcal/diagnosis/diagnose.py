@@ -12,8 +12,10 @@ Every number a verdict rests on is measured with real solver runs:
    less seed noise. The baseline's refit also says whether the calibration it starts from was at a local
    optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
-   residual trend in the observable's unit, and the trend each candidate produces in its probes. A
-   candidate that would change the level but pushes the trend the wrong way is not the answer.
+   residual trend in the observable's unit with the standard errors of the means, the trend each
+   candidate produces in its probes, and the trend left after its refit. A candidate that would change
+   the level but pushes the trend the wrong way is not the answer; of two within noise by chi2, one
+   whose refit leaves a trend the other's does not is set apart.
 4. Verdict (candidates ranked by AIC), one of: "missing" (one candidate lowers chi2 beyond noise,
    matches the trends, and no other comes close), "indistinguishable" (another that matches the trends
    and improves the fit plausibly, by AIC and chi2_95 of its parameters, lies within noise of it by AIC,
