@@ -265,3 +265,21 @@ def test_concurrent_liggghts_starts_do_not_break_each_other(tmp_path):
     assert not failed, f"{len(failed)} of 240 starts failed: {(tmp_path / failed[0] / 'stderr.txt').read_text()[-400:]}"
     assert all(adapter.parse(f).values["started"] == i for i, f in enumerate(folders))
     assert not any(any(f.glob("ompi.*")) for f in folders)  # Open MPI removed its session directories
+
+
+def test_a_yade_run_leaves_no_temporary_folder_behind(tmp_path):
+    # YADE makes /tmp/yade-XXXXXX when its module loads and never removes it; the adapter's launcher does,
+    # also when the script fails
+    from demcal.solvers import SOLVERS
+    adapter = SOLVERS["yade"]
+    for body, code in (("", 0), ("raise RuntimeError('the script fails')\n", 1)):
+        (tmp_path / adapter.input_file).write_text("import sys\nfrom yade import *\n"
+                                                   "print('TMP', O.tmpFilename(), sys.argv)\n" + body)
+        out = subprocess.run(adapter.command(tmp_path), cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                             env={**os.environ, **adapter.environment(tmp_path)})
+        assert out.returncode == code, out.stderr
+        line = next(v for v in out.stdout.splitlines() if v.startswith("TMP "))
+        folder = Path(line.split()[1]).parent
+        assert folder.name.startswith("yade-") and not folder.exists(), line
+        assert f"['{adapter.input_file}']" in line
+        assert ("the script fails" in out.stderr) == bool(code)

@@ -87,7 +87,16 @@ class YadeAdapter(SolverAdapter):
         return ctx
 
     def command(self, run_dir: Path) -> list[str]:
-        return [self.profile.python, "-u", self.input_file]
+        # YADE makes a folder /tmp/yade-XXXXXX (a fixed /tmp, not TMPDIR) when its module loads and never
+        # removes it: one empty folder per run, thousands after a calibration. The launcher line imports
+        # the module, registers that folder's removal at exit and runs the script in __main__, as Python runs
+        # a script (runpy would give it a module whose __builtins__ is a dict, which YADE's labels assume not).
+        script = repr(self.input_file)
+        launch = ("import atexit, os, shutil, sys; import yade; "
+                  "atexit.register(shutil.rmtree, os.path.dirname(yade.O.tmpFilename()), True); "
+                  f"sys.argv = [{script}]; __file__ = {script}; "
+                  f"exec(compile(open({script}).read(), {script}, 'exec'))")
+        return [self.profile.python, "-u", "-c", launch]
 
     def environment(self, run_dir: Path) -> dict[str, str]:
         profile = self.profile
