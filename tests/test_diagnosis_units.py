@@ -160,6 +160,8 @@ def test_of_two_refits_within_noise_the_one_that_leaves_the_trend_of_the_means_i
     (left,) = rows["rolling_resistance"]["trends"]
     assert left["after_refit"] == pytest.approx(3.0 * math.sqrt(1.25)) and left["left_after_refit"]
     assert left["after_refit_sd"] == pytest.approx(math.sqrt(2 * (1 / 5 + 0.25 / 3)))
+    assert rows["rolling_resistance"]["trend_chi2_after"] == pytest.approx(9 * 1.25 / (2 * (1 / 5 + 0.25 / 3)))
+    assert rows["rolling_resistance"]["trend_bar"] == pytest.approx(3.841, abs=1e-3)
     assert rows["cohesion"]["reproduces_trends"] and not rows["rolling_resistance"]["reproduces_trends"]
     assert d["verdict_kind"] == "missing" and "Most likely missing: cohesion" in d["verdict"], d["verdict"]
     assert d["set_apart_by_trend"] == ["rolling_resistance"] and "leaves the trend" in d["verdict"]

@@ -172,6 +172,8 @@ class Candidate(Hypothesis):
     probe: dict
     fixes: list[str]  # failing elements within 2 sd after its refit
     reproduces_trends: bool | None = optional_field()  # its refit leaves no trend across conditions
+    trend_chi2_after: float | None = optional_field()  # sum of the trends' squared z after its refit
+    trend_bar: float | None = optional_field()  # the 95 % point of chi-square, one dof per trend (None: none)
 
 
 @dataclass(frozen=True, repr=False)

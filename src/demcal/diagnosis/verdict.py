@@ -30,6 +30,9 @@ TIE_Z = 3.0
 # a residual trend across conditions (a difference of means, in the unit) is a trend beyond this many of
 # its standard errors, as compare.py marks one
 TREND_Z = 2.0
+# a refit reproduces the trends when the sum of its left trends' squared z is within this quantile of
+# chi-square (one degree of freedom per trend): several trends are judged together, not each at 2 sd
+TREND_QUANTILE = 0.95
 
 
 def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]:
@@ -54,8 +57,8 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
     """Per trend group: the residual trend seen at the calibrated point (unit, standard error of the
     means), the one the candidate produces in its probes at `magnitude`, and the one left after its refit
     (real runs on fresh seeds). It fails to match when its probes push the seen trend further the wrong
-    way (beyond 2 sd of both); it leaves the trend when the residual after its refit still changes by
-    more than TREND_Z of its standard error."""
+    way (beyond 2 sd of both); after its refit, a trend is left when the residual still changes by more
+    than TREND_Z of its standard error (shown; `_reproduces` judges the trends together)."""
     out = []
     measured = np.array([e.measured for e in items])
     resid = sens.mean - measured
@@ -86,6 +89,16 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
                         "left_after_refit": bool(abs(after) > TREND_Z * after_sd)})
         out.append(row)
     return out
+
+
+def _reproduces(trends: list[dict]) -> dict:
+    """Does the refit leave the trends across conditions? The sum of their squared z after it against the
+    TREND_QUANTILE point of chi-square with one degree of freedom per trend (none measured: it does)."""
+    z2 = [(t["after_refit"] / t["after_refit_sd"]) ** 2 for t in trends
+          if "after_refit" in t and t["after_refit_sd"] > 0]
+    chi2 = float(sum(z2))
+    bar = float(chi2_dist.ppf(TREND_QUANTILE, len(z2))) if z2 else math.inf
+    return {"trend_chi2_after": chi2, "trend_bar": bar if z2 else None, "reproduces_trends": bool(chi2 <= bar)}
 
 
 def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
@@ -149,7 +162,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
         "chi2_own_noise_sd": own_sd,
         "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
         "matches_trends": all(t["matches"] for t in trends), "trends": trends,
-        "reproduces_trends": not any(t.get("left_after_refit", False) for t in trends),
+        **_reproduces(trends),
         "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
         "not_run_on": sorted(moot_tests(study, h.name)),
         "probe": {"magnitudes": h.probe.magnitudes.tolist(),
@@ -258,9 +271,10 @@ def _ties(study: Study, best: dict, tied: list[dict], items) -> list[dict]:
 
 
 def _left_trends(c: dict) -> str:
-    return "; ".join(f"{t['observable']} residual changes {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} "
-                     f"{t['unit']} as {t['condition']} goes {t['from']:g} -> {t['to']:g}"
-                     for t in c["trends"] if t.get("left_after_refit"))
+    return ("; ".join(f"{t['observable']} residual changes {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} "
+                      f"{t['unit']} as {t['condition']} goes {t['from']:g} -> {t['to']:g}"
+                      for t in c["trends"] if "after_refit" in t)
+            + f"; chi2 of the trends {c['trend_chi2_after']:.3g}, {TREND_QUANTILE:.0%} bar {c['trend_bar']:.3g}")
 
 
 def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: list[dict], set_apart: list[dict],
@@ -294,7 +308,7 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
             f"{baseline['chi2_best']:.3g} without it)")
     apart = "".join(f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
                     f"leaves the trend across conditions: {_left_trends(c)} (real runs, standard errors of the "
-                    f"means), where {best['effect']} leaves none beyond {TREND_Z:g} of them." for c in set_apart)
+                    f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}." for c in set_apart)
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
         text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
