@@ -27,9 +27,16 @@ OUTPUT = "output.json"
 STDERR = "stderr.txt"
 
 
+# YADE makes a folder /tmp/yade-XXXXXX (a fixed /tmp, not TMPDIR) when its module loads and never removes
+# it: one empty folder per run, thousands after a calibration. Every process that imports it here first
+# imports it and registers that folder's removal at exit.
+_REMOVE_TMP = ("import atexit, os, shutil, sys; import yade; "
+               "atexit.register(shutil.rmtree, os.path.dirname(yade.O.tmpFilename()), True)")
+
+
 @functools.lru_cache(maxsize=None)
 def _version(python: str, pypath: str) -> str:
-    code = "import yade.config as c; print('YADEVERSION', c.version)"
+    code = f"{_REMOVE_TMP}; import yade.config as c; print('YADEVERSION', c.version)"
     try:
         out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=120,
                              env={**os.environ, "PYTHONPATH": pypath, "OMP_NUM_THREADS": "1"},
@@ -87,14 +94,11 @@ class YadeAdapter(SolverAdapter):
         return ctx
 
     def command(self, run_dir: Path) -> list[str]:
-        # YADE makes a folder /tmp/yade-XXXXXX (a fixed /tmp, not TMPDIR) when its module loads and never
-        # removes it: one empty folder per run, thousands after a calibration. The launcher line imports
-        # the module, registers that folder's removal at exit and runs the script in __main__, as Python runs
-        # a script (runpy would give it a module whose __builtins__ is a dict, which YADE's labels assume not).
+        # the launcher line removes YADE's temporary folder at exit (_REMOVE_TMP) and runs the script in
+        # __main__, as Python runs a script (runpy would give it a module whose __builtins__ is a dict,
+        # which YADE's labels assume not)
         script = repr(self.input_file)
-        launch = ("import atexit, os, shutil, sys; import yade; "
-                  "atexit.register(shutil.rmtree, os.path.dirname(yade.O.tmpFilename()), True); "
-                  f"sys.argv = [{script}]; __file__ = {script}; "
+        launch = (f"{_REMOVE_TMP}; sys.argv = [{script}]; __file__ = {script}; "
                   f"exec(compile(open({script}).read(), {script}, 'exec'))")
         return [self.profile.python, "-u", "-c", launch]
 
