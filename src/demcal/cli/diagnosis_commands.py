@@ -70,7 +70,10 @@ def cmd_diagnose(args) -> int:
             print(f"       trend {t.observable} over {t.condition}: seen {t.seen:+.3g} ± {t.seen_sd:.2g} "
                   f"{t.unit}, produced {t.produced:+.3g} ± {t.produced_sd:.2g}"
                   + (f", after its refit {t.after_refit:+.3g} ± {t.after_refit_sd:.2g}"
-                     + (" (left)" if t.left_after_refit else "") if t.after_refit is not None else ""))
+                     + (" (beyond 2 se)" if t.left_after_refit else "") if t.after_refit is not None else ""))
+        if c.trend_bar is not None:
+            print(f"       trends after its refit: chi2 {c.trend_chi2_after:.3g} (95 % bar {c.trend_bar:.3g}): "
+                  + ("reproduced" if c.reproduces_trends else "left"))
     for p in d.indistinguishable:
         print(f"  {p.effects[0]} and {p.effects[1]} cannot be told apart with these tests (AIC gap "
               f"{p.aic_gap:.3g}, chi2 gap {p.chi2_gap:.3g}); would separate them: "

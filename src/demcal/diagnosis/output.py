@@ -39,7 +39,11 @@ def diagnosis_markdown(d: dict) -> str:
                          f"{t['seen']:+.3g} ± {t['seen_sd']:.2g} {t['unit']}, the effect produces {t['produced']:+.3g} "
                          f"± {t['produced_sd']:.2g}: {'matches' if t['matches'] else 'does not match'}"
                          + (f"; after its refit {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} {t['unit']}"
-                            + (" (the trend is left)" if t["left_after_refit"] else "") if "after_refit" in t else ""))
+                            + (" (beyond 2 se)" if t["left_after_refit"] else "") if "after_refit" in t else ""))
+        for c in d["candidates"]:
+            if c.get("trend_bar") is not None:
+                lines.append(f"- {c['effect']}: trends after its refit chi2 {c['trend_chi2_after']:.3g} (95 % bar "
+                             f"{c['trend_bar']:.3g}): {'reproduced' if c['reproduces_trends'] else 'left'}")
     s = d.get("scatter")
     if s and s["elements"]:
         lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",
