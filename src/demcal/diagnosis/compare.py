@@ -26,6 +26,7 @@ from ..study import CurveMeasurement, Study
 from .output import write_result
 
 FAIL_Z = 2.0
+TREND_Z = 2.0  # a residual's change across conditions beyond this many of its standard errors is a trend
 
 
 def element_row(e: Element, values: np.ndarray, pooled_std: float | None = None, pooled_dof: int = 0) -> dict:
@@ -146,7 +147,7 @@ def _trends(study: Study, rows: list[dict], items: list[Element]) -> list[dict]:
                     "points": [{"test": r["test"], g["condition"]: x, "residual": r["residual"], "z": r["z"]}
                                for r, x in zip(pts, g["values"])],
                     "residual_change": change, "residual_change_sd": sd, "unit": unit,
-                    "z_change": last["z"] - first["z"], "trend": bool(abs(change) > FAIL_Z * sd),
+                    "z_change": last["z"] - first["z"], "trend": bool(abs(change) > TREND_Z * sd),
                     "conditions": g["conditions"],
                     "text": f"{g['observable']} residual goes {first['residual']:+.3g} -> {last['residual']:+.3g} "
                             f"{unit} (change {change:+.3g} ± {sd:.2g} {unit}; z {first['z']:+.2f} -> "

@@ -14,7 +14,7 @@ from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..solvers import solvers_running
 from ..study import Study
-from .compare import mean_se, trend_groups
+from .compare import TREND_Z, mean_se, trend_groups
 from .probes import moot_tests, setting
 from .refit import REFIT_RESOLUTION, Hypothesis
 
@@ -27,9 +27,6 @@ WITHIN_NOISE_QUANTILE = 0.99
 # noise, or less than the refits resolve (refit.REFIT_RESOLUTION: a refit stops once the further gain it
 # predicts is below it, so a smaller gap between two refits may be only where each stopped)
 TIE_Z = 3.0
-# a residual trend across conditions (a difference of means, in the unit) is a trend beyond this many of
-# its standard errors, as compare.py marks one
-TREND_Z = 2.0
 # a refit reproduces the trends when the sum of its left trends' squared z is within this quantile of
 # chi-square (one degree of freedom per trend): several trends are judged together, not each at 2 sd
 TREND_QUANTILE = 0.95
@@ -270,7 +267,7 @@ def _ties(study: Study, best: dict, tied: list[dict], items) -> list[dict]:
     return out
 
 
-def _left_trends(c: dict) -> str:
+def _trends_after(c: dict) -> str:
     return ("; ".join(f"{t['observable']} residual changes {t['after_refit']:+.3g} ± {t['after_refit_sd']:.2g} "
                       f"{t['unit']} as {t['condition']} goes {t['from']:g} -> {t['to']:g}"
                       for t in c["trends"] if "after_refit" in t)
@@ -307,7 +304,7 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
             f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
             f"{baseline['chi2_best']:.3g} without it)")
     apart = "".join(f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
-                    f"leaves the trend across conditions: {_left_trends(c)} (real runs, standard errors of the "
+                    f"leaves the trend across conditions: {_trends_after(c)} (real runs, standard errors of the "
                     f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}." for c in set_apart)
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
@@ -319,7 +316,7 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
                  + ", ".join(f"{k} (z {v:+.1f})" for k, v in best["z_after"].items() if abs(v) > 2.0)
                  + " still exceed noise, so more is missing or the tests' conditions differ")
     if not best["reproduces_trends"]:
-        text += (f"; after its refit the residual still changes across conditions ({_left_trends(best)}), so "
+        text += (f"; after its refit the residual still changes across conditions ({_trends_after(best)}), so "
                  "more is missing or the tests' conditions differ")
     return "missing", text + "." + apart + trend_note + note
 
