@@ -283,3 +283,20 @@ def test_a_yade_run_leaves_no_temporary_folder_behind(tmp_path):
         assert folder.name.startswith("yade-") and not folder.exists(), line
         assert f"['{adapter.input_file}']" in line
         assert ("the script fails" in out.stderr) == bool(code)
+
+
+def test_a_yade_run_killed_at_its_timeout_leaves_no_temporary_folder_behind(tmp_path):
+    # a kill runs no exit handler: the runner's cleanup after the launch removes the folder YADE named
+    from demcal.runs.runner import launch
+    from demcal.solvers import SOLVERS
+    from demcal.solvers.yade import TMP_NOTE
+    adapter = SOLVERS["yade"]
+    (tmp_path / adapter.input_file).write_text("import time\nfrom yade import *\nprint('TMP', O.tmpFilename())\n"
+                                               "time.sleep(600)\n")
+    code, wall = launch(adapter.command(tmp_path), tmp_path, adapter.environment(tmp_path), 20)
+    assert code is None and wall < 60  # killed at the timeout
+    folder = Path((tmp_path / TMP_NOTE).read_text())
+    assert folder.name.startswith("yade-") and folder.is_dir()  # the kill left it, as before
+    adapter.cleanup(tmp_path)
+    assert not folder.exists() and not (tmp_path / TMP_NOTE).exists()
+    adapter.cleanup(tmp_path)  # nothing to remove: still no error

@@ -222,7 +222,10 @@ def execute(spec: RunSpec, store: Store, study_dir: Path | None, timeout_s: floa
 def _run(spec, store, timeout_s, key, version, adapter, geometry, files, finish) -> RunResult:
     """Launch the rendered input (under the run's claim) and turn every outcome into a RunResult."""
     run_dir = store.prepare(key, spec, version, files)
-    code, wall = launch(adapter.command(run_dir), run_dir, adapter.environment(run_dir), timeout_s)
+    try:
+        code, wall = launch(adapter.command(run_dir), run_dir, adapter.environment(run_dir), timeout_s)
+    finally:
+        adapter.cleanup(run_dir)
     if code is None:
         return finish(Failure(Reason.TIMEOUT, f"no result after {timeout_s:g} s; process group killed",
                               tail(run_dir / STDOUT)), wall=wall)

@@ -80,6 +80,10 @@ class SolverAdapter(ABC):
     @abstractmethod
     def failure(self, run_dir: Path, returncode: int) -> Failure | None: ...
 
+    def cleanup(self, run_dir: Path) -> None:
+        """After every launch, whatever its outcome (a kill at the timeout included): remove what the solver
+        left outside run_dir. Must not raise."""
+
     @abstractmethod
     def parse(self, run_dir: Path) -> RawOutput: ...
 

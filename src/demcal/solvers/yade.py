@@ -10,6 +10,7 @@ import functools
 import json
 import math
 import os
+import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,10 @@ STDERR = "stderr.txt"
 # imports it and registers that folder's removal at exit.
 _REMOVE_TMP = ("import atexit, os, shutil, sys; import yade; "
                "atexit.register(shutil.rmtree, os.path.dirname(yade.O.tmpFilename()), True)")
+# a run killed at its timeout runs no exit handler: the launcher names the folder in the run directory,
+# and cleanup() removes it after every launch
+TMP_NOTE = "yade-tmpdir.txt"
+_NOTE_TMP = f"open({TMP_NOTE!r}, 'w').write(os.path.dirname(yade.O.tmpFilename()))"
 
 
 @functools.lru_cache(maxsize=None)
@@ -98,9 +103,19 @@ class YadeAdapter(SolverAdapter):
         # __main__, as Python runs a script (runpy would give it a module whose __builtins__ is a dict,
         # which YADE's labels assume not)
         script = repr(self.input_file)
-        launch = (f"{_REMOVE_TMP}; sys.argv = [{script}]; __file__ = {script}; "
+        launch = (f"{_REMOVE_TMP}; {_NOTE_TMP}; sys.argv = [{script}]; __file__ = {script}; "
                   f"exec(compile(open({script}).read(), {script}, 'exec'))")
         return [self.profile.python, "-u", "-c", launch]
+
+    def cleanup(self, run_dir: Path) -> None:
+        note = run_dir / TMP_NOTE
+        try:
+            folder = Path(note.read_text().strip())
+        except OSError:  # killed before YADE loaded: it made no folder
+            return
+        if folder.name.startswith("yade-"):  # only ever YADE's own folder
+            shutil.rmtree(folder, ignore_errors=True)
+        note.unlink(missing_ok=True)
 
     def environment(self, run_dir: Path) -> dict[str, str]:
         profile = self.profile
