@@ -176,6 +176,39 @@ def test_of_two_refits_within_noise_the_one_that_leaves_the_trend_of_the_means_i
     assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
 
 
+def test_a_refit_just_past_the_trend_bar_is_not_set_apart_when_its_trend_is_the_others_within_seed_noise(tmp_path):
+    # both refits are measured against the same laboratory means, so their trends differ by the model's
+    # seed scatter alone: rolling resistance's refit leaves the trend (+2.5 deg against a standard error of
+    # the means of 1.0) and cohesion's does not (+0.7), but with a seed scatter of 1 deg the two trends are
+    # the same within it (difference 1.8 deg, sd 1.15): a tie, not an answer. With a seed scatter of 0.3 deg
+    # the same refits do differ, and cohesion is the answer
+    probes = {e: [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]] for e in ("cohesion", "rolling_resistance")}
+    refits = {"cohesion": (0.8, [-1.2, -0.7]), "rolling_resistance": (0.8, [-0.9, 0.9])}
+    verdicts = {}
+    for sim_std in (1.0, 0.3):
+        study, sens, cal, hyps, items = _hypotheses(tmp_path / f"s{sim_std}", [-8.0, -4.0], refits, probes,
+                                                    sim_std=sim_std)
+        for h in hyps[1:]:
+            h.probe.se[:] = 2.0
+        d = analyse(study, sens, cal, hyps, items)
+        rows = {c["effect"]: c for c in d["candidates"]}
+        assert rows["cohesion"]["reproduces_trends"] and not rows["rolling_resistance"]["reproduces_trends"]
+        (t,) = rows["rolling_resistance"]["trends"]
+        (u,) = rows["cohesion"]["trends"]
+        assert t["after_refit_seed_sd"] == pytest.approx(math.sqrt(2) * sim_std / math.sqrt(3))  # 3 seeds, both ends
+        difference = rows["rolling_resistance"]["trend_difference"]
+        assert difference["against"] == "cohesion"
+        assert difference["chi2"] == pytest.approx((t["after_refit"] - u["after_refit"]) ** 2
+                                                   / (t["after_refit_seed_sd"] ** 2 + u["after_refit_seed_sd"] ** 2))
+        verdicts[sim_std] = d
+    tie, apart = verdicts[1.0], verdicts[0.3]
+    assert tie["verdict_kind"] == "indistinguishable" and not tie["set_apart_by_trend"], tie["verdict"]
+    assert sorted(tie["indistinguishable"][0]["effects"]) == ["cohesion", "rolling_resistance"]
+    assert apart["verdict_kind"] == "missing", apart["verdict"]
+    assert apart["set_apart_by_trend"] == ["rolling_resistance"], apart["verdict"]
+    assert "Most likely missing: cohesion" in apart["verdict"] and "beyond their seeds' scatter" in apart["verdict"]
+
+
 def test_an_alternative_within_noise_of_the_leader_is_a_tie_even_below_the_noise_bar(tmp_path):
     # noisy heaps (simulation std 2 deg): cohesion clears the bar of "something is missing"; rolling
     # resistance does not by itself, but it improves the fit by AIC and chi2_95 and lies within noise of

@@ -123,6 +123,7 @@ class CandidateTrend(Record):
     after_refit: float | None = optional_field()  # the residual's change at its refitted point, in unit
     after_refit_sd: float | None = optional_field()  # its standard error (the means' at both ends)
     left_after_refit: bool | None = optional_field()  # beyond 2 of them: the refit leaves the trend
+    after_refit_seed_sd: float | None = optional_field()  # the model's seeds' part of it alone
 
 
 @dataclass(frozen=True, repr=False)
@@ -174,6 +175,9 @@ class Candidate(Hypothesis):
     reproduces_trends: bool | None = optional_field()  # its refit leaves no trend across conditions
     trend_chi2_after: float | None = optional_field()  # sum of the trends' squared z after its refit
     trend_bar: float | None = optional_field()  # the 95 % point of chi-square, one dof per trend (None: none)
+    # when it leaves the trends and another tied refit does not: do the two refits' trends differ beyond
+    # their seeds' scatter (chi2, bar, differ, against)? Only then is it set apart
+    trend_difference: dict | None = optional_field()
 
 
 @dataclass(frozen=True, repr=False)

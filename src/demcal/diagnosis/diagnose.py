@@ -15,7 +15,8 @@ Every number a verdict rests on is measured with real solver runs:
    residual trend in the observable's unit with the standard errors of the means, the trend each
    candidate produces in its probes, and the trend left after its refit. A candidate that would change
    the level but pushes the trend the wrong way is not the answer; of two within noise by chi2, one
-   whose refit leaves a trend the other's does not is set apart.
+   whose refit leaves a trend the other's does not is set apart, when the two refits' trends differ
+   beyond the model's seed scatter (both are measured against the same laboratory means).
 4. Verdict (candidates ranked by AIC), one of: "missing" (one candidate lowers chi2 beyond noise,
    matches the trends, and no other comes close), "indistinguishable" (another that matches the trends
    and improves the fit plausibly, by AIC and chi2_95 of its parameters, lies within noise of it by AIC,

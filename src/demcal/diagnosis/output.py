@@ -42,8 +42,12 @@ def diagnosis_markdown(d: dict) -> str:
                             + (" (beyond 2 se)" if t["left_after_refit"] else "") if "after_refit" in t else ""))
         for c in d["candidates"]:
             if c.get("trend_bar") is not None:
+                diff = c.get("trend_difference") or {}
                 lines.append(f"- {c['effect']}: trends after its refit chi2 {c['trend_chi2_after']:.3g} (95 % bar "
-                             f"{c['trend_bar']:.3g}): {'reproduced' if c['reproduces_trends'] else 'left'}")
+                             f"{c['trend_bar']:.3g}): {'reproduced' if c['reproduces_trends'] else 'left'}"
+                             + (f"; against {diff['against']}'s they differ by chi2 {diff['chi2']:.3g} (bar "
+                                f"{diff['bar']:.3g}, the seeds' scatter): "
+                                f"{'set apart' if diff['differ'] else 'not set apart'}" if diff.get("bar") else ""))
     s = d.get("scatter")
     if s and s["elements"]:
         lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",

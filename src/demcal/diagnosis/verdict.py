@@ -82,7 +82,9 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
             left = best.z * sens.sigma  # the residual in the unit at the refitted point (z = residual / sigma)
             seeds = best.seeds or now
             after, after_sd = float(left[b] - left[a]), math.hypot(se(a, seeds), se(b, seeds))
-            row.update({"after_refit": after, "after_refit_sd": after_sd,
+            # the model's part alone: two refits' trends differ by their seeds' scatter, not the laboratory's
+            seed_sd = math.hypot(float(sens.sim_std[a]), float(sens.sim_std[b])) / math.sqrt(max(seeds, 1))
+            row.update({"after_refit": after, "after_refit_sd": after_sd, "after_refit_seed_sd": seed_sd,
                         "left_after_refit": bool(abs(after) > TREND_Z * after_sd)})
         out.append(row)
     return out
@@ -229,14 +231,33 @@ def _close(best: dict, other: dict) -> bool:
     return gap < max(REFIT_RESOLUTION, TIE_Z * math.hypot(best["chi2_own_noise_sd"], other["chi2_own_noise_sd"]))
 
 
+def trends_differ(a: dict, b: dict) -> dict:
+    """Do two refits leave different trends? Both are measured against the same laboratory means, so their
+    difference is the difference of the two simulated trends, uncertain by the seeds' scatter alone: the
+    sum of the squared differences over that against the TREND_QUANTILE point of chi-square (one degree
+    of freedom per trend). One refit leaving a trend and another not is no evidence by itself when their
+    trends are the same within that noise (the one is just past the bar, the other just short of it)."""
+    other = {(t["condition"], t["observable"]): t for t in b["trends"] if "after_refit_seed_sd" in t}
+    z2 = []
+    for t in a["trends"]:
+        u = other.get((t["condition"], t["observable"]))
+        if u is None or "after_refit_seed_sd" not in t:
+            continue
+        diff, sd = t["after_refit"] - u["after_refit"], math.hypot(t["after_refit_seed_sd"], u["after_refit_seed_sd"])
+        z2.append((diff / sd) ** 2 if sd > 0 else (0.0 if diff == 0 else math.inf))
+    chi2 = float(sum(z2))
+    bar = float(chi2_dist.ppf(TREND_QUANTILE, len(z2))) if z2 else math.inf
+    return {"chi2": chi2, "bar": bar if z2 else None, "differ": bool(chi2 > bar), "against": b["effect"]}
+
+
 def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     """The answer, the candidates tied with it, and those the trends set apart. The first candidate beyond
     noise that matches the trends leads; every other that matches them, improves the fit plausibly (AIC and
     chi2_95 of its parameters: `plausible`) and lies within noise of it is tied, whether or not it clears
     the bar of "something is missing" by itself. Among the tied, a candidate whose refit leaves a trend
-    across conditions that another's refit does not is set apart: the chi2 of the specimens' scatter
-    cannot tell them apart, the trend of the means can (a cohesive powder steepens its small heap more,
-    rolling resistance its large one)."""
+    across conditions that the first refit reproducing them does not, by more than the seeds' scatter
+    (`trends_differ`), is set apart: the chi2 of the specimens' scatter cannot tell them apart, the trend
+    of the means can (a cohesive powder steepens its small heap more, rolling resistance its large one)."""
     leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     if not leaders:
         return None, [], []
@@ -245,8 +266,15 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     keep = [c for c in group if c["reproduces_trends"]]
     if not keep or len(keep) == len(group):
         return best, group[1:], []
-    best = keep[0]
-    return best, [o for o in keep[1:] if _close(best, o)], [c for c in group if not c["reproduces_trends"]]
+    apart = []
+    for c in group:
+        if not c["reproduces_trends"]:
+            c["trend_difference"] = trends_differ(c, keep[0])
+            if c["trend_difference"]["differ"]:
+                apart.append(c)
+    rest = [c for c in group if c not in apart]
+    best = rest[0]
+    return best, [o for o in rest[1:] if _close(best, o)], apart
 
 
 def _ties(study: Study, best: dict, tied: list[dict], items) -> list[dict]:
@@ -305,7 +333,9 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
             f"{baseline['chi2_best']:.3g} without it)")
     apart = "".join(f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
                     f"leaves the trend across conditions: {_trends_after(c)} (real runs, standard errors of the "
-                    f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}." for c in set_apart)
+                    f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}; the two refits' trends "
+                    f"differ beyond their seeds' scatter (chi2 {c['trend_difference']['chi2']:.3g}, bar "
+                    f"{c['trend_difference']['bar']:.3g})." for c in set_apart)
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
         text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
