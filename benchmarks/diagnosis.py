@@ -58,30 +58,33 @@ def study_with_measurements(case: Path, seed: int, folder: Path) -> None:
     (folder / "study.toml").write_text(tomlkit.dumps(doc))
 
 
-def runs_of(result: dict) -> int:
+def runs_of(result: dict, key: str = "runs") -> int:
+    """The solver runs a command used (`runs`, taken from the store or started) or started (`started`)."""
     runs = result.get("runs", {})
     if "runs" in runs:
-        return int(runs["runs"])
-    return sum(int(stage.get("runs", 0)) for stage in runs.values())
+        return int(runs[key])
+    return sum(int(stage.get(key, 0)) for stage in runs.values())
 
 
 def one(case: Path, seed: int, commit: str) -> dict:
     truth = json.loads((case / "truth.json").read_text())
     folder = WORK / f"{case.name}-s{seed}"
     study_with_measurements(case, seed, folder)
-    start, stages = time.time(), {}  # solver runs per step of the loop, in order
-    stages["calibrate"] = runs_of(demcal("calibrate", str(folder)))
-    before = demcal("compare", str(folder), "--replicates", REPLICATES)
-    stages["compare"] = runs_of(before)
-    diagnosis = demcal("diagnose", str(folder), "--replicates", REPLICATES)
-    stages["diagnose"] = runs_of(diagnosis)
+    start, stages, started = time.time(), {}, {}  # solver runs per step of the loop, in order
+
+    def step(name: str, result: dict) -> dict:
+        stages[name], started[name] = runs_of(result), runs_of(result, "started")
+        return result
+
+    step("calibrate", demcal("calibrate", str(folder)))
+    before = step("compare", demcal("compare", str(folder), "--replicates", REPLICATES))
+    diagnosis = step("diagnose", demcal("diagnose", str(folder), "--replicates", REPLICATES))
     after = before
     if truth["effect"]:
         subprocess.run([str(Path(sys.executable).with_name("demcal")), "add-effect", str(folder), truth["effect"]],
                        check=True, capture_output=True)
-        stages["calibrate_after"] = runs_of(demcal("calibrate", str(folder)))
-        after = demcal("compare", str(folder), "--replicates", REPLICATES)
-        stages["compare_after"] = runs_of(after)
+        step("calibrate_after", demcal("calibrate", str(folder)))
+        after = step("compare_after", demcal("compare", str(folder), "--replicates", REPLICATES))
     runs = sum(stages.values())
     ranked = [c["effect"] for c in diagnosis["candidates"]]
     first = diagnosis["candidates"][0] if diagnosis["candidates"] else {}
@@ -92,6 +95,9 @@ def one(case: Path, seed: int, commit: str) -> dict:
             "weighted_error_before": before["totals"]["weighted_error"],
             "weighted_error_after": after["totals"]["weighted_error"],
             "diagnosis_runs": runs_of(diagnosis), "runs": runs, "runs_by_step": stages,
+            # fewer started than used: the loop took runs from an earlier loop's store (the same run keys),
+            # and its wall time is not the loop's
+            "runs_started": sum(started.values()),
             "wall_s": round(time.time() - start, 1),
             "demcal_commit": commit}
 
@@ -108,6 +114,11 @@ def hit(record: dict) -> bool:
     return record["verdict_kind"] == "missing" and first(record)
 
 
+def fresh_loop(record: dict) -> bool:
+    """The loop started at least half of the runs it used (records without the count: it did)."""
+    return record.get("runs_started", record["runs"]) * 2 >= record["runs"]
+
+
 def _pair(record: dict, key: str, digits: int) -> str:
     return f"{record[key + '_before']:.{digits}f} -> {record[key + '_after']:.{digits}f}"
 
@@ -122,12 +133,14 @@ def table(records: list[dict]) -> str:
     for case, rs in sorted(by.items()):
         ranks = [str(r["ranked"].index(r["truth"]) + 1) if r["truth"] in r["ranked"] else "-" for r in rs]
         med = lambda k: sorted(r[k] for r in rs)[len(rs) // 2]  # noqa: E731
+        fresh = sorted(r["wall_s"] for r in rs if fresh_loop(r))
+        wall = f"{fresh[len(fresh) // 2]:.0f}" if fresh else "-"
         firsts = "-" if rs[0]["null"] else str(sum(first(r) for r in rs))
         lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | {firsts} | "
                      f"{', '.join(r['verdict_kind'] for r in rs)} | {', '.join(ranks)} | "
                      f"{', '.join(_pair(r, 'max_abs_z', 1) for r in rs)} | "
                      f"{', '.join(_pair(r, 'weighted_error', 2) for r in rs)} | "
-                     f"{med('runs')} | {med('wall_s'):.0f} |")
+                     f"{med('runs')} | {wall} |")
     effect = [r for r in records if not r["null"]]
     null = [r for r in records if r["null"]]
     lines += ["", f"Hidden effect ranked first, beyond noise, verdict 'missing': {sum(map(hit, effect))} of {len(effect)}; "
@@ -136,7 +149,10 @@ def table(records: list[dict]) -> str:
               f"named (false positives): "
               f"{sum(1 for r in null if r['verdict_kind'] in ('missing', 'indistinguishable'))} of {len(null)}; "
               f"confident wrong answers: "
-              f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}."]
+              f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}. "
+              f"Wall times: the median over loops that started at least half their runs; "
+              f"{sum(not fresh_loop(r) for r in records)} of {len(records)} records took most of their runs from an "
+              f"earlier loop's store (a verdict rule changed, the runs did not) and are left out of it."]
     return "\n".join(lines)
 
 
