@@ -95,8 +95,8 @@ def one(case: Path, seed: int, commit: str) -> dict:
             "weighted_error_before": before["totals"]["weighted_error"],
             "weighted_error_after": after["totals"]["weighted_error"],
             "diagnosis_runs": runs_of(diagnosis), "runs": runs, "runs_by_step": stages,
-            # fewer started than used: the loop took runs from an earlier loop's store (the same run keys),
-            # and its wall time is not the loop's
+            # fewer started than used: the loop took runs from an earlier loop's store (those of the same run
+            # keys), and its wall time is not a loop's
             "runs_started": sum(started.values()),
             "wall_s": round(time.time() - start, 1),
             "demcal_commit": commit}
@@ -152,7 +152,7 @@ def table(records: list[dict]) -> str:
               f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}. "
               f"Wall times: the median over loops that started at least half their runs; "
               f"{sum(not fresh_loop(r) for r in records)} of {len(records)} records took most of their runs from an "
-              f"earlier loop's store (a verdict rule changed, the runs did not) and are left out of it."]
+              f"earlier loop's store (a re-run on a later commit) and are left out of it."]
     return "\n".join(lines)
 
 
