@@ -13,6 +13,15 @@ def write_result(study: Study, name: str, data: dict, markdown_text: str) -> Non
     atomic_write(out / f"{name}.md", markdown_text)
 
 
+def trend_difference_text(d: dict | None) -> str:
+    """How a refit's trends differ from those of the tied refit that reproduces them (verdict.trends_differ),
+    as the printout and the Markdown show it; nothing when it was not compared."""
+    if not d or d.get("bar") is None:
+        return ""
+    return (f"; against {d['against']}'s they differ by chi2 {d['chi2']:.3g} (bar {d['bar']:.3g}, the seeds' "
+            f"scatter): {'set apart' if d['differ'] else 'not set apart'}")
+
+
 def diagnosis_markdown(d: dict) -> str:
     b = d["baseline"]
     lines = [f"# Diagnosis: {d['study']} (effects: {', '.join(d['effects']) or 'none'})", "",
@@ -42,12 +51,9 @@ def diagnosis_markdown(d: dict) -> str:
                             + (" (beyond 2 se)" if t["left_after_refit"] else "") if "after_refit" in t else ""))
         for c in d["candidates"]:
             if c.get("trend_bar") is not None:
-                diff = c.get("trend_difference") or {}
                 lines.append(f"- {c['effect']}: trends after its refit chi2 {c['trend_chi2_after']:.3g} (95 % bar "
                              f"{c['trend_bar']:.3g}): {'reproduced' if c['reproduces_trends'] else 'left'}"
-                             + (f"; against {diff['against']}'s they differ by chi2 {diff['chi2']:.3g} (bar "
-                                f"{diff['bar']:.3g}, the seeds' scatter): "
-                                f"{'set apart' if diff['differ'] else 'not set apart'}" if diff.get("bar") else ""))
+                             + trend_difference_text(c.get("trend_difference")))
     s = d.get("scatter")
     if s and s["elements"]:
         lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",

@@ -256,8 +256,9 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     chi2_95 of its parameters: `plausible`) and lies within noise of it is tied, whether or not it clears
     the bar of "something is missing" by itself. Among the tied, a candidate whose refit leaves a trend
     across conditions that the first refit reproducing them does not, by more than the seeds' scatter
-    (`trends_differ`), is set apart: the chi2 of the specimens' scatter cannot tell them apart, the trend
-    of the means can (a cohesive powder steepens its small heap more, rolling resistance its large one)."""
+    (`trends_differ`, recorded on its row as trend_difference), is set apart: the chi2 of the specimens'
+    scatter cannot tell them apart, the trend of the means can (a cohesive powder steepens its small heap
+    more, rolling resistance its large one)."""
     leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
     if not leaders:
         return None, [], []
