@@ -119,6 +119,11 @@ def fresh_loop(record: dict) -> bool:
     return record.get("runs_started", record["runs"]) * 2 >= record["runs"]
 
 
+def _median(values: list):
+    """The upper median (a value of the list, as the table shows records' values)."""
+    return sorted(values)[len(values) // 2]
+
+
 def _pair(record: dict, key: str, digits: int) -> str:
     return f"{record[key + '_before']:.{digits}f} -> {record[key + '_after']:.{digits}f}"
 
@@ -132,15 +137,14 @@ def table(records: list[dict]) -> str:
         by.setdefault(r["case"], []).append(r)
     for case, rs in sorted(by.items()):
         ranks = [str(r["ranked"].index(r["truth"]) + 1) if r["truth"] in r["ranked"] else "-" for r in rs]
-        med = lambda k: sorted(r[k] for r in rs)[len(rs) // 2]  # noqa: E731
-        fresh = sorted(r["wall_s"] for r in rs if fresh_loop(r))
-        wall = f"{fresh[len(fresh) // 2]:.0f}" if fresh else "-"
+        fresh = [r["wall_s"] for r in rs if fresh_loop(r)]
+        wall = f"{_median(fresh):.0f}" if fresh else "-"
         firsts = "-" if rs[0]["null"] else str(sum(first(r) for r in rs))
         lines.append(f"| {case} | {rs[0]['truth'] or 'nothing'} | {len(rs)} | {sum(hit(r) for r in rs)} | {firsts} | "
                      f"{', '.join(r['verdict_kind'] for r in rs)} | {', '.join(ranks)} | "
                      f"{', '.join(_pair(r, 'max_abs_z', 1) for r in rs)} | "
                      f"{', '.join(_pair(r, 'weighted_error', 2) for r in rs)} | "
-                     f"{med('runs')} | {wall} |")
+                     f"{_median([r['runs'] for r in rs])} | {wall} |")
     effect = [r for r in records if not r["null"]]
     null = [r for r in records if r["null"]]
     lines += ["", f"Hidden effect ranked first, beyond noise, verdict 'missing': {sum(map(hit, effect))} of {len(effect)}; "
