@@ -136,6 +136,7 @@ def table(records: list[dict]) -> str:
     for r in records:
         by.setdefault(r["case"], []).append(r)
     for case, rs in sorted(by.items()):
+        rs = sorted(rs, key=lambda r: r["seed"])  # the sets in order, whatever order their records came in
         ranks = [str(r["ranked"].index(r["truth"]) + 1) if r["truth"] in r["ranked"] else "-" for r in rs]
         fresh = [r["wall_s"] for r in rs if fresh_loop(r)]
         wall = f"{_median(fresh):.0f}" if fresh else "-"
