@@ -42,6 +42,22 @@ def test_curve_features():
     assert curves.work_to_peak(x, y) == pytest.approx(5.0, rel=1e-3)
 
 
+def test_the_first_crack_is_read_where_a_beam_carries_load_again():
+    x = np.linspace(0, 1, 1001)
+    # a seating blip (0.2 N, lost at once), a 5 % wiggle at 2 N, a crack at 3 N / 0.15 mm that drops the
+    # force by 27 %, then the cracked beam carrying load again up to 4.5 N at the end of the stroke
+    y = np.where(x <= 0.15 + 1e-9, 20 * x, 2.2 + np.clip(x - 0.2, 0, None) * (4.5 - 2.2) / 0.8)
+    y[5] = 0.2
+    y[6:9] = 0.0
+    y[(x > 0.1) & (x <= 0.105)] = 0.95 * 20 * 0.1
+    i, xp, yp = curves.peak(x, y, drop=0.1)
+    assert (xp, yp) == (pytest.approx(0.15), pytest.approx(3.0))
+    assert curves.elastic_slope(x, y, drop=0.1) == pytest.approx(20.0, rel=0.02)
+    assert curves.peak(x, y)[1:] == (pytest.approx(1.0), pytest.approx(4.5))  # drop 1: the highest force
+    hardening = 10 * np.sqrt(x)
+    assert curves.peak(x, hardening, drop=0.1)[0] == len(x) - 1
+
+
 def test_liggghts_seeds_are_distinct_primes_above_10000():
     seen = set()
     for seed in range(1, 50):

@@ -1,9 +1,14 @@
 """Three-point bending of a bonded beam (YADE): the shell paper's strip test.
 
-Responses: force-displacement curve, peak force (ultimate load), displacement at peak, elastic
-slope (least-squares line through the pre-peak segment between 10 % and 50 % of the peak), work to
-peak, and the quasi-static check: support reaction / punch force at the peak (1 when inertia is
-negligible; below 0.9 the loading is too fast for the density).
+Responses: force-displacement curve, peak force (the first crack: the first force the curve then falls
+from by `first_crack_drop`), displacement at peak, elastic slope (least-squares line through the pre-peak
+segment between 10 % and 50 % of the peak), work to peak, and the quasi-static check: support reaction /
+punch force at the peak (1 when inertia is negligible; below 0.9 the loading is too fast for the density).
+
+The peak is the first crack, not the highest force of the stroke: a beam on rigid bars can crack, carry
+load again on its crushed contacts and end the stroke above its first-crack force. Which of the two is
+higher then changes from seed to seed, and the displacement at peak and the slope read below it jump
+with it.
 """
 from __future__ import annotations
 
@@ -47,13 +52,16 @@ class ThreePointBending(Geometry):
         Condition("max_deflection_mm", "mm", 5.0, "stop at this punch displacement", 0.001, 100.0),
         Condition("stop_force_fraction", "1", 0.3, "stop once the force falls below this fraction of the peak",
                   0.0, 1.0),
+        Condition("first_crack_drop", "1", 0.1, "the peak is the first force the curve then falls from by this "
+                  "fraction (the first crack; 1 = the highest force of the stroke). A first crack of the bonded "
+                  "strip dropped the force by 15-100 %, seed noise by up to 5 %", 0.01, 1.0),
         Condition("numerical_damping", "1", 0.2, "YADE local (non-viscous) damping", 0.0, 0.99),
         Condition("timestep_safety", "1", 0.5, "time step as a fraction of the P-wave critical step",
                   0.01, 1.0),
         Condition("curve_points", "1", 400, "recorded points up to max_deflection_mm", 10, 100000, integer=True),
     )
     observables = (
-        Observable("peak_force_N", "N", "ultimate load (highest punch force)"),
+        Observable("peak_force_N", "N", "flexural load at the first crack (first_crack_drop)"),
         Observable("displacement_at_peak_mm", "mm", "punch displacement at the peak force"),
         Observable("elastic_slope_N_mm", "N/mm", "slope of the pre-peak segment, 10-50 % of the peak"),
         Observable("work_to_peak_mJ", "mJ", "area under the curve up to the peak"),
@@ -93,7 +101,7 @@ class ThreePointBending(Geometry):
         if curves.peak(d, force)[2] <= 0:
             raise ResponseError("no_response", "the punch never carried a positive force")
         return {
-            **curves.loading_test(d, force, reaction),
+            **curves.loading_test(d, force, reaction, spec.conds["first_crack_drop"]),
             "bonds_broken_fraction": curves.broken_fraction(raw.values),
             "force_displacement": Curve.of("displacement_mm", "force_N", d, force),
         }

@@ -4,14 +4,27 @@ from __future__ import annotations
 import numpy as np
 
 
-def peak(x: np.ndarray, y: np.ndarray) -> tuple[int, float, float]:
+def peak(x: np.ndarray, y: np.ndarray, drop: float = 1.0) -> tuple[int, float, float]:
+    """(index, x, y) of a loading curve's peak: with drop >= 1 its highest force; with drop < 1 the first
+    force the curve then falls from by that fraction before rising above it again (the strength at the
+    first crack, as a laboratory reads a brittle beam that carries load again after cracking). A fall from
+    below half the highest force is seating or start-up noise, not a crack. A curve that never falls that
+    far (a hardening curve) peaks at its highest force."""
     i = int(np.argmax(y))
+    if drop < 1:
+        top = -np.inf
+        for j, value in enumerate(y[: i + 1]):
+            if value > top:
+                top, k = value, j
+            elif top >= 0.5 * y[i] and value <= (1 - drop) * top:
+                i = k
+                break
     return i, float(x[i]), float(y[i])
 
 
-def elastic_slope(x: np.ndarray, y: np.ndarray, low: float = 0.1, high: float = 0.5) -> float:
-    """Least-squares slope of the pre-peak segment between low and high fractions of the peak."""
-    i, _, ypk = peak(x, y)
+def elastic_slope(x: np.ndarray, y: np.ndarray, low: float = 0.1, high: float = 0.5, drop: float = 1.0) -> float:
+    """Least-squares slope of the pre-peak segment between low and high fractions of the peak (`peak`)."""
+    i, _, ypk = peak(x, y, drop)
     pre = slice(0, i + 1)
     xs, ys = x[pre], y[pre]
     mask = (ys >= low * ypk) & (ys <= high * ypk)
@@ -23,24 +36,26 @@ def elastic_slope(x: np.ndarray, y: np.ndarray, low: float = 0.1, high: float = 
     return float(slope)
 
 
-def work_to_peak(x: np.ndarray, y: np.ndarray) -> float:
-    i, _, _ = peak(x, y)
+def work_to_peak(x: np.ndarray, y: np.ndarray, drop: float = 1.0) -> float:
+    i, _, _ = peak(x, y, drop)
     return float(np.trapezoid(y[: i + 1], x[: i + 1])) if i > 0 else 0.0
 
 
-def loading_test(displacement_mm: np.ndarray, force_N: np.ndarray, reaction_N: np.ndarray) -> dict:
-    """Responses of a displacement-controlled loading test (bending, compression, tension, shear).
+def loading_test(displacement_mm: np.ndarray, force_N: np.ndarray, reaction_N: np.ndarray,
+                 drop: float = 1.0) -> dict:
+    """Responses of a displacement-controlled loading test (bending, compression, tension, shear), read at
+    the peak `peak` finds with `drop`.
 
     The quasi-static check is the mean support reaction over the mean loading force in a few
     records around the peak (1 when inertia is negligible).
     """
-    i, d_peak, f_peak = peak(displacement_mm, force_N)
+    i, d_peak, f_peak = peak(displacement_mm, force_N, drop)
     window = slice(max(0, i - 2), i + 3)
     return {
         "peak_force_N": f_peak,
         "displacement_at_peak_mm": d_peak,
-        "elastic_slope_N_mm": elastic_slope(displacement_mm, force_N),
-        "work_to_peak_mJ": work_to_peak(displacement_mm, force_N),
+        "elastic_slope_N_mm": elastic_slope(displacement_mm, force_N, drop=drop),
+        "work_to_peak_mJ": work_to_peak(displacement_mm, force_N, drop),
         "quasi_static_ratio": float(np.mean(reaction_N[window]) / np.mean(force_N[window])),
     }
 
