@@ -93,6 +93,22 @@ def test_cache_second_run_starts_no_solver(repose_study, tmp_path):
     assert len(log.read_text().split()) == 2
 
 
+def test_yade_beam_with_shear_bonds_as_stiff_as_normal_ones_is_loaded_not_shattered(bending_study):
+    """A step from one bond spring alone let a particle's dozen springs (in shear and rotation) outrun it:
+    such a beam shattered before the punch touched it (peaks of 0.01 N). The step now bounds each
+    particle's springs; the beam carries load up to its crack."""
+    stiff = {"bond_normal_stiffness_N_m3": 2e12, "bond_shear_stiffness_N_m3": 2e12,
+             "bond_normal_strength_Pa": 5e6, "bond_shear_strength_Pa": 5e6}
+    for seed in (1, 2):
+        result = run(bending_study, "bending", stiff, seed=seed, conditions={"tools": "rigid", "beam_length_mm": 24.0,
+                                                                           "span_mm": 20.0, "punch_speed_m_s": 0.005})
+        assert result.ok, result.failure
+        print(f"seed {seed}: peak {result.responses['peak_force_N']:.3f} N at "
+              f"{result.responses['displacement_at_peak_mm']:.3f} mm")
+        assert result.responses["peak_force_N"] > 1.0
+        assert 0.9 < result.responses["quasi_static_ratio"] < 1.11
+
+
 def test_corrupt_run_directory_is_reported_not_used(bending_study):
     first = run(bending_study, "bending")
     script = first.run_dir / "run.py"

@@ -116,10 +116,31 @@ for _i in O.interactions:
         _i.phys.ks = 196349.54084936206
         _i.phys.normalAdhesion = 7.853981633974482
         _i.phys.shearAdhesion = 7.853981633974482
-# the bond springs may be stiffer than the contacts PWaveTimeStep saw: keep the step stable for them
-_lightest = min(b.state.mass for b in O.bodies if b.state.mass > 0)
-O.dt = min(O.dt, 0.5 * math.sqrt(_lightest / max(471238.89803846896, 196349.54084936206)))
 
+
+_stiffness = {}
+for _i in O.interactions:
+    if not (_i.isReal and hasattr(_i.phys, "kn")):
+        continue
+    _n = _i.geom.normal
+    # YADE gives every CohFrictPhys a kr and a ktw; only a pair with the moment law uses them
+    _kr, _ktw = (_i.phys.kr, _i.phys.ktw) if getattr(_i.phys, "momentRotationLaw", False) else (0.0, 0.0)
+    for _id in (_i.id1, _i.id2):
+        if not isinstance(O.bodies[_id].shape, Sphere):
+            continue
+        _r = O.bodies[_id].shape.radius
+        _k, _k_rot = _stiffness.setdefault(_id, ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]))
+        for _a in range(3):
+            _n2 = _n[_a] ** 2
+            _k[_a] += _i.phys.kn * _n2 + _i.phys.ks * (1 - _n2)
+            _k_rot[_a] += (_i.phys.ks * _r * _r + _kr) * (1 - _n2) + _ktw * _n2
+_steps = []
+for _id, (_k, _k_rot) in _stiffness.items():
+    _state = O.bodies[_id].state
+    _steps += [math.sqrt(2 * _state.mass / _k[_a]) for _a in range(3) if _k[_a] > 0]
+    _steps += [math.sqrt(2 * _state.inertia[_a] / _k_rot[_a]) for _a in range(3) if _k_rot[_a] > 0]
+if _steps:
+    O.dt = min(O.dt, 0.5 * min(_steps))
 
 
 for i in ids:
