@@ -600,3 +600,34 @@ def test_the_replicate_scatter_is_compared_with_the_seed_scatter_pooled_over_the
     z = math.log(1.0 / 0.5) / math.sqrt(1 / 8 + 1 / 4)
     assert d["elements"] == 1 and d["z"] == {items[0].name: pytest.approx(z)} and d["ratio"][items[0].name] == 2.0
     assert d["chi2"] == pytest.approx(z**2) and not d["excess"]
+
+
+def test_a_gain_only_the_seed_noise_hides_is_settled_by_more_seeds(tmp_path):
+    # a wide seed scatter (3 deg on 1 deg of measurement std): cohesion's refit lowers chi2 from 9.8 to
+    # 0.1, past chi2_99(1) but not past 3 sd of the noise of the baseline's mean over three seeds, so it is
+    # undecided. On eight seeds the baseline still misses by 7 deg and cohesion still fits: "missing".
+    # If the eight seeds show cohesion no better than the baseline, it is not
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, settle
+    args = ([-7.0, -7.0], {"cohesion": (0.8, [0.2, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [7.0, 7.0]]})
+    seeds = [CONFIRM_SEED_BASE + i for i in range(1, 9)]
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, sim_std=3.0)
+    before = analyse(study, sens, cal, hyps, items)
+    (c,) = before["candidates"]
+    assert c["undecided"] and not c["beyond_noise"] and before["verdict_kind"] != "missing", before["verdict"]
+    measured = {e.test: e.measured for e in items}
+    off = {t: measured[t] - 7.0 for t in measured}
+    on = {"heap": measured["heap"] + 0.6, "heap_big": measured["heap_big"] - 0.6}
+    runs = _RunsBy(with_effect=on, without=off)
+    settle(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, ["cohesion"], seeds, items)
+    assert runs.seeds == seeds and len(runs.points) == 3  # the baseline twice (calibrated, best), cohesion once
+    assert [p[0].model.effects for p in runs.points] == [(), (), ("cohesion",)]
+    after = analyse(study, sens, cal, hyps, items)
+    (c,) = after["candidates"]
+    assert c["beyond_noise"] and after["verdict_kind"] == "missing", after["verdict"]
+    assert after["baseline"]["rounds"][-2]["at_calibrated_point"] and hyps[1].best.seeds == 8
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args, sim_std=3.0)
+    worse = {t: measured[t] - 6.5 for t in measured}
+    settle(_RunsBy(with_effect=worse, without=off), study, {"friction_pp": 0.0}, cal, sens, hyps, ["cohesion"],
+           seeds, items)
+    after = analyse(study, sens, cal, hyps, items)
+    assert not after["candidates"][0]["beyond_noise"] and after["verdict_kind"] != "missing", after["verdict"]

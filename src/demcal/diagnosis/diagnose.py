@@ -9,8 +9,9 @@ Every number a verdict rests on is measured with real solver runs:
    effect's magnitude) get the same budget of real evaluations on fresh seeds. The best point of the
    baseline and of each candidate that beat it is then run again on seeds of its own, twice as many
    (`_confirm`): the chi2 judged is that point's, not the luckiest of several noisy values, and carries
-   less seed noise. The baseline's refit also says whether the calibration it starts from was at a local
-   optimum.
+   less seed noise. A candidate whose gain passes every bar of "beyond noise" but the seed noise's is
+   settled by more seeds (`settle`): its point and the baseline's run on twice the confirmation's seeds.
+   The baseline's refit also says whether the calibration it starts from was at a local optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit with the standard errors of the means, the trend each
    candidate produces in its probes, and the trend left after its refit. A candidate that would change
@@ -55,8 +56,8 @@ from ..solvers import solvers_running
 from ..study import Study, TestDef, model_problems
 from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
-from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, Evaluation, Hypothesis, adapt_trust, correction, propose,
-                    score, unfinished)
+from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, SETTLE_FACTOR, Evaluation, Hypothesis, adapt_trust,
+                    correction, propose, score, unfinished)
 from .spread import replicate_scatter
 from .verdict import analyse, tie_text
 
@@ -175,6 +176,12 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     confirm_seeds = [CONFIRM_SEED_BASE + i for i in range(1, CONFIRM_FACTOR * len(refit_seeds) + 1)]
     _confirm(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items, scatter)
+    undecided = [c["effect"] for c in result["candidates"] if c["undecided"]][:MAX_CONFIRMED]
+    settle_seeds = []
+    if undecided:
+        settle_seeds = [CONFIRM_SEED_BASE + i for i in range(1, SETTLE_FACTOR * len(confirm_seeds) + 1)]
+        settle(evaluator, study, point, calibrated, sens, hypotheses, undecided, settle_seeds, items)
+        result = analyse(study, sens, calibrated, hypotheses, items, scatter)
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
         _predicted_difference(evaluator, study, point, tie, rows, refit_seeds)
@@ -185,7 +192,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                                                                       if h.name == c["effect"])}
     result["baseline"]["runs"] = {"sensitivities": base_runs, "refit": hypotheses[0].runs}
     result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refit_seeds": refit_seeds,
-                   "confirm_seeds": confirm_seeds,
+                   "confirm_seeds": confirm_seeds, "settled": {"candidates": undecided, "seeds": settle_seeds},
                    "refused": refused, "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
         write_result(study, "diagnosis", result, diagnosis_markdown(result))
@@ -303,13 +310,44 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
         return
     contenders = sorted((h for h in hypotheses[1:] if h.best is not None and h.best.chi2 < base.best.chi2),
                         key=lambda h: h.best.chi2)[:MAX_CONFIRMED]
-    chosen = [base] + contenders
-    bests = [h.best for h in chosen]
-    points = [_point_of(study, point, calibrated, h, ev) for h, ev in zip(chosen, bests)]
-    results = evaluator.run(points, seeds, label="diagnose: the best points on seeds of their own")
+    pairs = [(h, _again(h.best, len(seeds), len(items))) for h in [base] + contenders]
+    _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
+               "diagnose: the best points on seeds of their own")
+
+
+def settle(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses,
+           undecided: list[str], seeds, items) -> None:
+    """Candidates whose gain over the baseline passes every bar of "beyond noise" but the seed noise's
+    (`undecided` on their rows): the baseline at the calibrated point and at its best point, and each
+    such candidate's best point, run on `seeds` (the confirmation's and more; those already run come from
+    the store), all in one batch. The comparison is then decided by means over more seeds, as a
+    laboratory tests more specimens when two means lie within their scatter; the calibrated point's own
+    measurement on these seeds replaces its comparison's (`analyse`), so the baseline is judged by one
+    measurement per point."""
+    base = hypotheses[0]
+    if base.best is None:
+        return
+    n = len(items)
+    at_calibrated = Evaluation(np.array([u.x0 for u in calibrated]), np.zeros(0), np.full(n, math.nan), confirmed=True,
+                               seeds=len(seeds), at_calibrated=True)
+    pairs = [(base, at_calibrated), (base, _again(base.best, len(seeds), n))]
+    pairs += [(h, _again(h.best, len(seeds), n)) for h in hypotheses[1:] if h.name in undecided and h.best is not None]
+    _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
+               f"diagnose: {', '.join(undecided)} undecided by the seed noise: more seeds")
+
+
+def _again(best: Evaluation, seeds: int, n: int) -> Evaluation:
+    """A new measurement of a hypothesis's best point on `seeds` seeds of their own."""
+    return Evaluation(best.coded.copy(), best.magnitude.copy(), np.full(n, math.nan), origin=best.origin,
+                      confirmed=True, seeds=seeds, at_calibrated=best.at_calibrated)
+
+
+def _run_again(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, pairs, seeds, items,
+               label: str) -> None:
+    """Run each (hypothesis, evaluation) pair's point on `seeds` in one batch and record it."""
+    points = [_point_of(study, point, calibrated, h, ev) for h, ev in pairs]
+    results = evaluator.run(points, seeds, label=label)
     measured = np.array([e.measured for e in items])
     required = np.isfinite(sens.residual)
-    for h, best, runs in zip(chosen, bests, results):
-        ev = Evaluation(best.coded.copy(), best.magnitude.copy(), np.full(len(items), math.nan), origin=best.origin,
-                        confirmed=True, seeds=len(seeds))
+    for (h, ev), runs in zip(pairs, results):
         _record(h, ev, runs, items, measured, sens.sigma, required)

@@ -25,7 +25,9 @@ noise gets up to EXTRA_ROUNDS more (`unfinished`): the same rule for the baselin
 The lowest of several noisy chi2 values is lower than the chi2 of its point (the luck of the seeds is
 selected with it): the baseline's best point and each contender's are run again on seeds of their own,
 CONFIRM_FACTOR times as many as the refit's, and those chi2 values, with their smaller seed noise, are
-the ones judged (`best` returns the confirmation).
+the ones judged (`best` returns the confirmation). A candidate whose gain passes every bar of "beyond
+noise" but the seed noise's is undecided: its point and the baseline's (at the calibrated point too) run
+on SETTLE_FACTOR times the confirmation's seeds (`settle` in diagnose.py), and those means are judged.
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ from .probes import Probe
 
 ROUNDS = 2
 CONFIRM_FACTOR = 2  # a confirmation runs this many times the refit's seeds
+SETTLE_FACTOR = 2  # an undecided comparison runs on this many times the confirmation's seeds
 EXTRA_ROUNDS = 4  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
 TRUST_START, TRUST_MAX, TRUST_MIN = 0.3, 0.6, 0.02  # coded units of the calibration ranges
 GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
@@ -61,6 +64,7 @@ class Evaluation:
     origin: str = ""  # a baseline control: the candidate whose refitted calibrated coordinates it ran at
     confirmed: bool = False  # the best point run again on seeds of its own (`confirm` in diagnose.py)
     seeds: int = 0  # how many seeds its means are over (0: the diagnosis's replicates)
+    at_calibrated: bool = False  # the baseline at the calibrated point itself, on confirmation seeds (`settle`)
 
     @property
     def predicted_chi2(self) -> float:
@@ -77,12 +81,18 @@ class Hypothesis:
 
     @property
     def best(self) -> Evaluation | None:
-        """The confirmation of the best point when it was run (its chi2 is not the lowest of several noisy
-        ones), else the point of the lowest measured chi2."""
+        """The confirmations when any were run (their chi2 is not the lowest of several noisy ones): per
+        point its measurement on the most seeds, and of those the lowest chi2; else the point of the lowest
+        measured chi2."""
         done = [e for e in self.evaluations if e.z.size]
         confirmed = [e for e in done if e.confirmed]
         if confirmed:
-            return confirmed[-1]
+            per_point: dict[tuple, Evaluation] = {}
+            for e in confirmed:
+                key = (tuple(np.round(e.coded, 9)), tuple(np.round(e.magnitude, 9)), e.at_calibrated)
+                if key not in per_point or e.seeds >= per_point[key].seeds:
+                    per_point[key] = e
+            return min(per_point.values(), key=lambda e: e.chi2)
         return min(done, key=lambda e: e.chi2) if done else None
 
 

@@ -111,7 +111,8 @@ def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
             "rounds": [{"magnitude": ev.magnitude.tolist(),
                         "predicted_chi2": None if ev.origin or ev.confirmed else ev.predicted_chi2, "chi2": ev.chi2,
                         "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {}),
-                        **({"confirmation": True, "seeds": ev.seeds} if ev.confirmed else {})}
+                        **({"confirmation": True, "seeds": ev.seeds} if ev.confirmed else {}),
+                        **({"at_calibrated_point": True} if ev.at_calibrated else {})}
                        for ev in h.evaluations],
             "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
 
@@ -141,10 +142,12 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
     reduction = ref.chi2_0 - row["chi2_after"]
     own_sd = chi2_noise_sd(zc, seed_noise(sens, best.seeds) if best is not None else ref.tau)
     noise_sd = math.hypot(ref.sd_0, own_sd)
-    threshold = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k, 3.0 * noise_sd)
+    floor = max(float(chi2_dist.ppf(0.99, k)), 2.0 * k)
+    threshold = max(floor, 3.0 * noise_sd)
     seen = h.probe.seen(items)
     trends = _trend_signatures(ref.groups, items, sens, h.probe, magnitude, best)
     beyond = bool(reduction > threshold and seen.any())
+    matches = all(t["matches"] for t in trends)
     # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
     # alone (the seed-noise bar asks whether anything is missing, not which)
     plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
@@ -160,7 +163,9 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
         "chi2_reduction": reduction, "noise_threshold": threshold, "chi2_noise_sd": noise_sd,
         "chi2_own_noise_sd": own_sd,
         "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
-        "matches_trends": all(t["matches"] for t in trends), "trends": trends,
+        # past every bar of "beyond noise" but the seed noise's: more seeds decide it (diagnose.py's settle)
+        "undecided": bool(not beyond and reduction > floor and seen.any() and matches),
+        "matches_trends": matches, "trends": trends,
         **_reproduces(trends),
         "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
         "not_run_on": sorted(moot_tests(study, h.name)),
@@ -182,8 +187,12 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     chi2_now = float(np.sum(r[finite] ** 2))
     base = hypotheses[0]
     base_row = _hypothesis_row(base, items, calibrated, n, p)
-    z0, chi2_0 = (base.best.z, base.best.chi2) if base_row["chi2_after"] < chi2_now else (r, chi2_now)
-    tau_0 = seed_noise(sens, base.best.seeds) if base_row["chi2_after"] < chi2_now else tau
+    # the baseline's chi2: its best refit point's when lower than the calibrated point's, or whenever the
+    # calibrated point was run again on more seeds (settle): one measurement per point, the best measured
+    refit = base.best is not None and (base_row["chi2_after"] < chi2_now
+                                       or any(e.at_calibrated for e in base.evaluations))
+    z0, chi2_0 = (base.best.z, base.best.chi2) if refit else (r, chi2_now)
+    tau_0 = seed_noise(sens, base.best.seeds) if refit else tau
     sd_now, sd_0 = chi2_noise_sd(r, tau), chi2_noise_sd(z0, tau_0)
     converge_threshold = max(float(chi2_dist.ppf(0.99, max(p, 1))), 3.0 * math.hypot(sd_now, sd_0))
     base_row.update({"chi2_now": chi2_now, "chi2_best": chi2_0, "improvement": chi2_now - chi2_0,
