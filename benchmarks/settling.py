@@ -32,7 +32,7 @@ MATERIALS = {
 
 
 def study_text(effects: str, extra: str, particles: int, mode: str, settle_time: float, speed: float) -> str:
-    return GLASS_BEADS + hertz_mindlin(effects) + textwrap.dedent(f"""
+    return GLASS_BEADS + hertz_mindlin(effects) + textwrap.dedent("""
     [parameters]
     friction_pp = 0.5
     friction_pw = 0.5
