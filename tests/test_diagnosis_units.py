@@ -607,13 +607,17 @@ def test_a_gain_only_the_seed_noise_hides_is_settled_by_more_seeds(tmp_path):
     # 0.1, past chi2_99(1) but not past 3 sd of the noise of the baseline's mean over three seeds, so it is
     # undecided. On eight seeds the baseline still misses by 7 deg and cohesion still fits: "missing".
     # If the eight seeds show cohesion no better than the baseline, it is not
-    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, settle
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, settle, to_settle
     args = ([-7.0, -7.0], {"cohesion": (0.8, [0.2, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [7.0, 7.0]]})
     seeds = [CONFIRM_SEED_BASE + i for i in range(1, 9)]
     study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, sim_std=3.0)
     before = analyse(study, sens, cal, hyps, items)
     (c,) = before["candidates"]
     assert c["undecided"] and not c["beyond_noise"] and before["verdict_kind"] != "missing", before["verdict"]
+    assert to_settle(before) == ["cohesion"]
+    # with a candidate beyond noise the question is which, not whether: the ties answer it, unsettled
+    assert to_settle({"candidates": [{**c, "effect": "rolling_resistance", "beyond_noise": True, "undecided": False},
+                                     c]}) == []
     measured = {e.test: e.measured for e in items}
     off = {t: measured[t] - 7.0 for t in measured}
     on = {"heap": measured["heap"] + 0.6, "heap_big": measured["heap_big"] - 0.6}

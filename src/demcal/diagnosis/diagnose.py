@@ -9,8 +9,9 @@ Every number a verdict rests on is measured with real solver runs:
    effect's magnitude) get the same budget of real evaluations on fresh seeds. The best point of the
    baseline and of each candidate that beat it is then run again on seeds of its own, twice as many
    (`_confirm`): the chi2 judged is that point's, not the luckiest of several noisy values, and carries
-   less seed noise. A candidate whose gain passes every bar of "beyond noise" but the seed noise's is
-   settled by more seeds (`settle`): its point and the baseline's run on twice the confirmation's seeds.
+   less seed noise. When no candidate leads, one whose gain passes every bar of "beyond noise" but the
+   seed noise's is settled by more seeds (`settle`): its point and the baseline's run on twice the
+   confirmation's seeds.
    The baseline's refit also says whether the calibration it starts from was at a local optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit with the standard errors of the means, the trend each
@@ -176,7 +177,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     confirm_seeds = [CONFIRM_SEED_BASE + i for i in range(1, CONFIRM_FACTOR * len(refit_seeds) + 1)]
     _confirm(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items, scatter)
-    undecided = [c["effect"] for c in result["candidates"] if c["undecided"]][:MAX_CONFIRMED]
+    undecided = to_settle(result)
     settle_seeds = []
     if undecided:
         settle_seeds = [CONFIRM_SEED_BASE + i for i in range(1, SETTLE_FACTOR * len(confirm_seeds) + 1)]
@@ -313,6 +314,15 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
     pairs = [(h, _again(h.best, len(seeds), len(items))) for h in [base] + contenders]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                "diagnose: the best points on seeds of their own")
+
+
+def to_settle(result: dict) -> list[str]:
+    """The undecided candidates (the MAX_CONFIRMED lowest) when no candidate leads: more seeds then decide
+    whether anything is missing. With a leader, the ties and their separating tests answer which, as
+    they are (more seeds for one of two tied candidates would break a tie by its seeds, not its physics)."""
+    if any(c["beyond_noise"] and c["matches_trends"] for c in result["candidates"]):
+        return []
+    return [c["effect"] for c in result["candidates"] if c["undecided"]][:MAX_CONFIRMED]
 
 
 def settle(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses,
