@@ -178,6 +178,8 @@ class Candidate(Hypothesis):
     # when it leaves the trends and another tied refit does not: do the two refits' trends differ beyond
     # their seeds' scatter (chi2, bar, differ, against)? Only then is it set apart
     trend_difference: dict | None = optional_field()
+    # past every bar of "beyond noise" but the seed noise's: run again on more seeds when no candidate leads
+    undecided: bool | None = optional_field()  # absent from older results
 
 
 @dataclass(frozen=True, repr=False)
@@ -239,6 +241,8 @@ class Diagnosis(Record):
     runs: RunCount
     scatter: Scatter | None = optional_field()  # absent from older results
     set_apart_by_trend: list[str] | None = optional_field()  # within noise of the answer, but leave a trend
+    # the undecided candidates run again on more seeds, and those seeds (empty: none needed)
+    settled: dict | None = optional_field()  # absent from older results
 
 
 # --- versions -----------------------------------------------------------------------------------------
