@@ -4,6 +4,7 @@ sensitivities, add-effect's edits and refusals."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -635,3 +636,22 @@ def test_a_gain_only_the_seed_noise_hides_is_settled_by_more_seeds(tmp_path):
            seeds, items)
     after = analyse(study, sens, cal, hyps, items)
     assert not after["candidates"][0]["beyond_noise"] and after["verdict_kind"] != "missing", after["verdict"]
+
+
+def test_a_parameter_the_baseline_holds_at_a_bound_is_named_with_the_refits_that_free_it(tmp_path):
+    # friction ends at the top of its range (coded 1) in the baseline's fit; cohesion's refit fits with it
+    # at coded 0.5, rolling resistance's keeps it at the top
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, coded=0.5)
+    cal[0] = Unknown("friction_pp", 1.0, -1.0, 1.0, -0.2)
+    held = Hypothesis("rolling_resistance", hyps[1].probe, [replace(hyps[1].evaluations[0], coded=np.ones(1))])
+    d = analyse(study, sens, cal, hyps + [held], items)
+    assert d["held_at_bounds"] == {"friction_pp": "high"}
+    by = {c["effect"]: c for c in d["candidates"]}
+    assert by["cohesion"]["frees"] == ["friction_pp"] and by["rolling_resistance"]["frees"] == []
+    assert "holds friction_pp at the high end" in d["verdict"] and "leave it inside: cohesion" in d["verdict"]
+    assert "rolling_resistance (chi2" not in d["verdict"]
+    # inside its range: nothing is said
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args, coded=0.5)
+    d = analyse(study, sens, cal, hyps, items)
+    assert d["held_at_bounds"] == {} and "calibration range" not in d["verdict"]

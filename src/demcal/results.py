@@ -180,6 +180,7 @@ class Candidate(Hypothesis):
     trend_difference: dict | None = optional_field()
     # past every bar of "beyond noise" but the seed noise's: run again on more seeds when no candidate leads
     undecided: bool | None = optional_field()  # absent from older results
+    frees: list[str] | None = optional_field()  # parameters the baseline holds at a bound, inside after its refit
 
 
 @dataclass(frozen=True, repr=False)
@@ -243,6 +244,7 @@ class Diagnosis(Record):
     set_apart_by_trend: list[str] | None = optional_field()  # within noise of the answer, but leave a trend
     # the undecided candidates run again on more seeds, and those seeds (empty: none needed)
     settled: dict | None = optional_field()  # absent from older results
+    held_at_bounds: dict[str, str] | None = optional_field()  # calibrated parameters at a bound: low | high
 
 
 # --- versions -----------------------------------------------------------------------------------------

@@ -30,6 +30,20 @@ TIE_Z = 3.0
 # a refit reproduces the trends when the sum of its left trends' squared z is within this quantile of
 # chi-square (one degree of freedom per trend): several trends are judged together, not each at 2 sd
 TREND_QUANTILE = 0.95
+# coded units (1 % of a calibration range): a calibrated parameter closer to a bound of its range than this is
+# held there by the range, and may stand in for physics the model lacks
+BOUND_MARGIN = 0.02
+
+
+def held_at_bounds(calibrated, coded) -> dict[str, str]:
+    """The calibrated parameters that coded point `coded` holds at a bound of their range: name -> low|high."""
+    out = {}
+    for u, x in zip(calibrated, coded):
+        if x >= u.upper - BOUND_MARGIN:
+            out[u.name] = "high"
+        elif x <= u.lower + BOUND_MARGIN:
+            out[u.name] = "low"
+    return out
 
 
 def separating_geometries(study: Study, a: str, b: str) -> list[tuple[str, str]]:
@@ -128,6 +142,7 @@ class _Reference:
     sd_0: float  # its seed-noise sd
     failing: list[str]  # elements beyond 2 sd now
     groups: list  # trend groups across conditions
+    held: dict  # calibrated parameters the baseline holds at a bound of their range (`held_at_bounds`)
 
 
 def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _Reference) -> dict:
@@ -174,7 +189,9 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
                   "se": {par: per_element(h.probe.se, j) for j, par in enumerate(h.probe.parameters)},
                   "failures": h.probe.failures},
         "fixes": [names[i] for i in range(len(names)) if names[i] in ref.failing and np.isfinite(zc[i])
-                  and abs(zc[i]) <= 2.0]})
+                  and abs(zc[i]) <= 2.0],
+        # the parameters the baseline holds at a bound that this refit leaves inside their range
+        "frees": [] if best is None else sorted(set(ref.held) - set(held_at_bounds(calibrated, best.coded)))})
     return row
 
 
@@ -204,7 +221,10 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     bar = float(chi2_dist.ppf(WITHIN_NOISE_QUANTILE, dof))
     within_noise = bool(within_tolerance and chi2_0 <= bar)
     failing = [names[i] for i in range(len(names)) if finite[i] and abs(r[i]) > 2.0]
-    ref = _Reference(names, n, p, tau, chi2_0, sd_0, failing, trend_groups(study, items))
+    # held at a bound where the calibration ended or where the baseline's refit went
+    held = {**held_at_bounds(calibrated, [u.x0 for u in calibrated]),
+            **(held_at_bounds(calibrated, base.best.coded) if refit else {})}
+    ref = _Reference(names, n, p, tau, chi2_0, sd_0, failing, trend_groups(study, items), held)
     ranked = [_candidate_row(study, h, items, calibrated, sens, ref) for h in hypotheses[1:]]
     # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
     ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
@@ -215,6 +235,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     ties = _ties(study, best, tied, items) if best is not None else []
     base_row.update({"within_tolerance": within_tolerance, "chi2_bar": bar})
     kind, verdict = _verdict(within_noise, ranked, best, ties, set_apart, failing, base_row)
+    if held:
+        verdict += _bounds_note(held, ranked, base_row, calibrated)
     if scatter and scatter["excess"]:
         verdict += _scatter_note(scatter)
     out = {"study": study.name, "effects": list(study.model.effects), "elements": names,
@@ -224,7 +246,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
            "chi2_now": chi2_now, "chi2_recalibrated": chi2_0, "weighted_error_now": math.sqrt(chi2_now / n),
            "dof": dof, "within_noise": within_noise, "failing": failing, "baseline": base_row,
            "candidates": ranked, "indistinguishable": ties, "set_apart_by_trend": [c["effect"] for c in set_apart],
-           "verdict_template": verdict, "verdict_kind": kind,
+           "verdict_template": verdict, "verdict_kind": kind, "held_at_bounds": held,
            **({"scatter": scatter} if scatter is not None else {}),
            "calibrated_sensitivity_t": {u.name: {names[i]: float(sens.t_values()[i, j]) for i in range(len(names))}
                                         for j, u in enumerate(calibrated)}}
@@ -387,6 +409,23 @@ def tie_text(d: dict) -> str:
         parts.append(f"{'the study already has ' if already else 'add '}{t['separating_tests'][0]}{shown}"
                      + ("; no other test in the library is declared to separate them" if already else ""))
     return template.replace("{separating}", "; " + "; ".join(parts))
+
+
+def _bounds_note(held: dict, ranked: list[dict], baseline: dict, calibrated) -> str:
+    """What the verdict adds when the baseline needs a calibrated parameter at a bound of its range: which
+    candidates' refits leave it inside, at what chi2 (shown, not judged: a range is the user's prior, and
+    a parameter pressed against it may stand in for missing physics, or the range may be too narrow)."""
+    units = {u.name: (u.factor.unit if u.factor is not None else "") for u in calibrated}
+    shown = ", ".join(f"{name} at the {side} end" for name, side in held.items())
+    freeing = [c for c in ranked if c["frees"]]
+    text = (f" The model without any candidate holds {shown} of its calibration range: a parameter pressed "
+            "against its range may stand in for physics the model lacks (or the range is too narrow).")
+    if not freeing:
+        return text + " No candidate's refit moves it inside."
+    parts = [f"{c['effect']} (chi2 {c['chi2_after']:.3g} against {baseline['chi2_best']:.3g}; "
+             + ", ".join(f"{n} {c['recalibrated'][n]:.3g} {units[n]}".rstrip() for n in c["frees"]) + ")"
+             for c in freeing]
+    return text + f" The refits that leave it inside: {'; '.join(parts)}."
 
 
 def _scatter_note(scatter: dict) -> str:
