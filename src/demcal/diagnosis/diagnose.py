@@ -60,7 +60,7 @@ from .probes import make_probe, probe_points, setting
 from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, SETTLE_FACTOR, Evaluation, Hypothesis, adapt_trust,
                     correction, propose, score, unfinished)
 from .spread import replicate_scatter
-from .verdict import analyse, tie_text
+from .verdict import analyse, leads, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
@@ -320,7 +320,7 @@ def to_settle(result: dict) -> list[str]:
     """The undecided candidates (the MAX_CONFIRMED lowest) when no candidate leads: more seeds then decide
     whether anything is missing. With a leader, the ties and their separating tests answer which, as
     they are (more seeds for one of two tied candidates would break a tie by its seeds, not its physics)."""
-    if any(c["beyond_noise"] and c["matches_trends"] for c in result["candidates"]):
+    if any(leads(c) for c in result["candidates"]):
         return []
     return [c["effect"] for c in result["candidates"] if c["undecided"]][:MAX_CONFIRMED]
 

@@ -35,6 +35,11 @@ TREND_QUANTILE = 0.95
 BOUND_MARGIN = 0.02
 
 
+def leads(candidate: dict) -> bool:
+    """Can this candidate be the answer: beyond noise, and matching the trends across conditions."""
+    return bool(candidate["beyond_noise"] and candidate["matches_trends"])
+
+
 def held_at_bounds(calibrated, coded) -> dict[str, str]:
     """The calibrated parameters that coded point `coded` holds at a bound of their range: name -> low|high."""
     out = {}
@@ -227,7 +232,7 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     ref = _Reference(names, n, p, tau, chi2_0, sd_0, failing, trend_groups(study, items), held)
     ranked = [_candidate_row(study, h, items, calibrated, sens, ref) for h in hypotheses[1:]]
     # by AIC: a candidate with more parameters must lower chi2 by 2 per parameter to rank above another
-    ranked.sort(key=lambda c: (not (c["beyond_noise"] and c["matches_trends"]), c["aic"], c["chi2_after"]))
+    ranked.sort(key=lambda c: (not leads(c), c["aic"], c["chi2_after"]))
     best, tied, set_apart = _leader(ranked)
     if best is not None:
         ranked.remove(best)
@@ -290,7 +295,7 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     (`trends_differ`, recorded on its row as trend_difference), is set apart: the chi2 of the specimens'
     scatter cannot tell them apart, the trend of the means can (a cohesive powder steepens its small heap
     more, rolling resistance its large one)."""
-    leaders = [c for c in ranked if c["beyond_noise"] and c["matches_trends"]]
+    leaders = [c for c in ranked if leads(c)]
     if not leaders:
         return None, [], []
     best = leaders[0]
