@@ -27,6 +27,8 @@ from pathlib import Path
 
 import tomlkit
 
+from demcal.diagnosis.verdict import leads
+
 HERE = Path(__file__).resolve().parent
 CASES = HERE / "diagnosis_cases"
 RESULTS = HERE / "results" / "diagnosis.json"
@@ -89,7 +91,7 @@ def one(case: Path, seed: int, commit: str) -> dict:
     ranked = [c["effect"] for c in diagnosis["candidates"]]
     first = diagnosis["candidates"][0] if diagnosis["candidates"] else {}
     return {"case": case.name, "seed": seed, "null": truth["effect"] is None, "truth": truth["effect"],
-            "ranked": ranked, "beyond_noise_first": bool(first.get("beyond_noise") and first.get("matches_trends")),
+            "ranked": ranked, "beyond_noise_first": bool(first and leads(first)),
             "verdict_kind": diagnosis["verdict_kind"], "verdict": diagnosis["verdict"],
             "max_abs_z_before": before["totals"]["max_abs_z"], "max_abs_z_after": after["totals"]["max_abs_z"],
             "weighted_error_before": before["totals"]["weighted_error"],
