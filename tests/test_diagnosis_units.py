@@ -655,3 +655,91 @@ def test_a_parameter_the_baseline_holds_at_a_bound_is_named_with_the_refits_that
     study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args, coded=0.5)
     d = analyse(study, sens, cal, hyps, items)
     assert d["held_at_bounds"] == {} and "calibration range" not in d["verdict"]
+
+
+class _RunsAt(_Runs):
+    """Stands in for the evaluator in one logic test: every heap's angle is `angle(magnitude of cohesion)`
+    (the same on every seed), whatever the calibrated parameters."""
+
+    def __init__(self, angle):
+        super().__init__(None)
+        self.angle, self.labels = angle, []
+
+    def run(self, points, seeds, label=""):
+        from types import SimpleNamespace
+
+        from demcal.params import PARAMETERS
+        self.points += points
+        self.labels.append((label, list(seeds)))
+        high = PARAMETERS["cohesion_energy_density_J_m3"].default_range[1]
+        out = []
+        for k, (_, values, tests) in enumerate(points):
+            a = values.get("cohesion_energy_density_J_m3", 0.0) / high
+            out.append({t: [SimpleNamespace(ok=True, key=f"{t}{s}{len(self.points)}{k}",
+                                            responses={"angle_of_repose_deg": self.angle[t](a)}) for s in seeds]
+                        for t in tests})
+        return out
+
+
+def test_a_confirmation_worse_than_its_refit_beyond_noise_is_not_held():
+    from demcal.diagnosis.refit import REFIT_RESOLUTION, held
+    tau = np.full(2, 0.1)
+    refit = Evaluation(np.zeros(1), np.zeros(1), np.zeros(2), z=np.array([0.3, -0.2]), chi2=0.13)
+    assert not held(refit, Evaluation(np.zeros(1), np.zeros(1), np.zeros(2), z=np.array([3.0, 3.0]), chi2=18.0),
+                    tau, tau)
+    # within chi2_99(1) of the refit, or worse only by the two measurements' seed noise: held
+    assert held(refit, Evaluation(np.zeros(1), np.zeros(1), np.zeros(2), z=np.array([2.0, 1.0]),
+                                  chi2=0.13 + 0.9 * REFIT_RESOLUTION), tau, tau)
+    noisy = np.full(2, 3.0)
+    assert held(refit, Evaluation(np.zeros(1), np.zeros(1), np.zeros(2), z=np.array([3.0, 3.0]), chi2=18.0),
+                noisy, noisy)
+    # a failed confirmation is no luck of the seeds
+    assert held(refit, Evaluation(np.zeros(1), np.zeros(1), np.zeros(2), z=np.array([np.nan, 1.0]), chi2=math.inf),
+                tau, tau)
+
+
+def test_a_refit_whose_best_point_did_not_hold_continues_on_the_confirmations_seeds(tmp_path):
+    # cohesion's refit met both heaps at magnitude 0.8 on its two seeds; on its own four the heaps stand
+    # 13 deg too steep (the effect is four times stronger than its probes said): confirmed, it is worse than
+    # the baseline and nothing would be missing. Continued on the confirmation's seeds from the confirmed
+    # point, the refit finds the magnitude that fits (0.25) and its new point fits on fresh seeds
+    from demcal.diagnosis.diagnose import (CONFIRM_SEED_BASE, RECONFIRM_SEED_BASE, _confirm, continue_unheld)
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args)
+    measured = {e.test: e.measured for e in items}
+    runs = _RunsAt({t: (lambda a, m=measured[t]: m - 6.0 + 24.0 * a) for t in measured})
+    confirm = [CONFIRM_SEED_BASE + i for i in range(1, 5)]
+    fresh = [RECONFIRM_SEED_BASE + i for i in range(1, 5)]
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm, items)
+    confirmed = analyse(study, sens, cal, hyps, items)
+    assert confirmed["verdict_kind"] != "missing", confirmed["verdict"]
+    assert confirmed["candidates"][0]["chi2_after"] > confirmed["baseline"]["chi2_after"]
+    done = len(runs.points)
+    assert continue_unheld(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm, fresh, items) == \
+        ["baseline", "cohesion"]
+    rounds = [(label, seeds) for label, seeds in runs.labels[1:]]
+    assert all(seeds == confirm for label, seeds in rounds if "round" in label)
+    assert rounds[-1] == ("diagnose: the continued refits' best points on seeds of their own", fresh)
+    # the baseline had rounds of its own (the same budget), from its confirmed point
+    assert any(p[0] is study for p in runs.points[done:])
+    best = hyps[1].best
+    assert best.confirmed and best.magnitude[0] == pytest.approx(0.25, abs=0.03) and best.chi2 < 1.0
+    d = analyse(study, sens, cal, hyps, items)
+    assert d["verdict_kind"] == "missing" and d["candidates"][0]["effect"] == "cohesion", d["verdict"]
+    assert any(r.get("continued") for r in d["candidates"][0]["rounds"])
+
+
+def test_a_refit_whose_best_point_held_is_not_continued(tmp_path):
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, RECONFIRM_SEED_BASE, _confirm, continue_unheld
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args)
+    measured = {e.test: e.measured for e in items}
+    # on its own seeds the point gives what the refit measured (z 0.3 and -0.2 of sigma sqrt(1.25))
+    runs = _RunsAt({"heap": lambda a: measured["heap"] - 6.0 + 6.0 / 0.8 * a + 0.3 * math.sqrt(1.25) * (a > 0),
+                    "heap_big": lambda a: measured["heap_big"] - 6.0 + 6.0 / 0.8 * a - 0.2 * math.sqrt(1.25) * (a > 0)})
+    confirm = [CONFIRM_SEED_BASE + i for i in range(1, 5)]
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm, items)
+    done = len(runs.points)
+    assert continue_unheld(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm,
+                           [RECONFIRM_SEED_BASE + i for i in range(1, 5)], items) == []
+    assert len(runs.points) == done

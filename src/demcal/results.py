@@ -244,6 +244,9 @@ class Diagnosis(Record):
     set_apart_by_trend: list[str] | None = optional_field()  # within noise of the answer, but leave a trend
     # the undecided candidates run again on more seeds, and those seeds (empty: none needed)
     settled: dict | None = optional_field()  # absent from older results
+    # refits whose confirmed point did not hold, continued on the confirmation's seeds: hypotheses, seeds,
+    # reconfirm_seeds (empty: none needed)
+    continued: dict | None = optional_field()  # absent from older results
     held_at_bounds: dict[str, str] | None = optional_field()  # calibrated parameters at a bound: low | high
 
 

@@ -11,7 +11,9 @@ Every number a verdict rests on is measured with real solver runs:
    (`_confirm`): the chi2 judged is that point's, not the luckiest of several noisy values, and carries
    less seed noise. When no candidate leads, one whose gain passes every bar of "beyond noise" but the
    seed noise's is settled by more seeds (`settle`): its point and the baseline's run on twice the
-   confirmation's seeds.
+   confirmation's seeds. A refit whose confirmed point is worse than the refit measured it by more than
+   noise (its few seeds were lucky) continues on the confirmation's seeds, and the baseline's with it
+   (`continue_unheld`).
    The baseline's refit also says whether the calibration it starts from was at a local optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit with the standard errors of the means, the trend each
@@ -57,14 +59,15 @@ from ..solvers import solvers_running
 from ..study import Study, TestDef, model_problems
 from .output import diagnosis_markdown, write_result
 from .probes import make_probe, probe_points, setting
-from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, ROUNDS, SETTLE_FACTOR, Evaluation, Hypothesis, adapt_trust,
-                    correction, propose, score, unfinished)
+from .refit import (CONFIRM_FACTOR, EXTRA_ROUNDS, HOLD_ROUNDS, ROUNDS, SETTLE_FACTOR, TRUST_START, Evaluation,
+                    Hypothesis, adapt_trust, correction, held, propose, score, unfinished)
 from .spread import replicate_scatter
 from .verdict import analyse, leads, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
 REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
 CONFIRM_SEED_BASE = 3000  # confirmations of the best points: seeds 3001, 3002, ...
+RECONFIRM_SEED_BASE = 4000  # confirmations of the best points of refits continued on the confirmation's seeds
 MAX_CONFIRMED = 3  # candidates confirmed besides the baseline (those of the lowest refit chi2)
 
 
@@ -176,6 +179,9 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     _controls(evaluator, study, point, calibrated, sens, hypotheses, refit_seeds, items)
     confirm_seeds = [CONFIRM_SEED_BASE + i for i in range(1, CONFIRM_FACTOR * len(refit_seeds) + 1)]
     _confirm(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
+    reconfirm_seeds = [RECONFIRM_SEED_BASE + i for i in range(1, len(confirm_seeds) + 1)]
+    continued = continue_unheld(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, reconfirm_seeds,
+                                items)
     result = analyse(study, sens, calibrated, hypotheses, items, scatter)
     undecided = to_settle(result)
     settle_seeds = []
@@ -193,7 +199,10 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                                                                       if h.name == c["effect"])}
     result["baseline"]["runs"] = {"sensitivities": base_runs, "refit": hypotheses[0].runs}
     result.update({"parameters": point, "parameters_from": source, "seeds": seeds, "refit_seeds": refit_seeds,
-                   "confirm_seeds": confirm_seeds, "settled": {"candidates": undecided, "seeds": settle_seeds},
+                   "confirm_seeds": confirm_seeds,
+                   "continued": {"hypotheses": continued, "seeds": confirm_seeds if continued else [],
+                                 "reconfirm_seeds": reconfirm_seeds if continued else []},
+                   "settled": {"candidates": undecided, "seeds": settle_seeds},
                    "refused": refused, "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
         write_result(study, "diagnosis", result, diagnosis_markdown(result))
@@ -314,6 +323,75 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
     pairs = [(h, _again(h.best, len(seeds), len(items))) for h in [base] + contenders]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                "diagnose: the best points on seeds of their own")
+
+
+def _on_seeds(h: Hypothesis, seeds: int) -> list[Evaluation]:
+    """h's measured points on `seeds` seeds of their own: its confirmation and its continued rounds."""
+    return [e for e in h.evaluations if e.z.size and e.seeds == seeds and (e.confirmed or e.continued)]
+
+
+def _refit_measurement(h: Hypothesis, again: Evaluation) -> Evaluation | None:
+    """The refit's own measurement of the point that `again` confirmed."""
+    same = [e for e in h.evaluations if e.z.size and not e.confirmed and not e.continued
+            and np.allclose(e.coded, again.coded) and np.allclose(e.magnitude, again.magnitude)]
+    return min(same, key=lambda e: e.chi2) if same else None
+
+
+def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses,
+                    seeds, fresh, items) -> list[str]:
+    """Refits whose confirmed best point did not hold (`held`: worse on its own seeds than in the refit by more
+    than noise) continue on the confirmation's `seeds` from the confirmed point, for up to HOLD_ROUNDS rounds
+    (after the first, only while `unfinished`), and the baseline with them (the same budget, so a candidate
+    is not judged against a reference that was not refitted as hard). Each proposal comes from the surrogate
+    corrected at the points measured on those seeds alone (the refit's few seeds misled it). A continued
+    refit's new best point is run again on `fresh` seeds; the verdict judges the confirmations. Returns the
+    hypotheses continued."""
+    n = len(seeds)
+    tau_refit, tau_again = seed_noise(sens), seed_noise(sens, n)
+    unheld = []
+    for h in hypotheses:
+        again = h.best if any(e.confirmed for e in h.evaluations) else None
+        refit = _refit_measurement(h, again) if again is not None else None
+        if refit is not None and not held(refit, again, tau_refit, tau_again):
+            unheld.append(h)
+    if not unheld:
+        return []
+    going = [hypotheses[0]] + [h for h in unheld if h is not hypotheses[0]]  # _confirm ran the baseline
+    r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
+    x0 = np.array([u.x0 for u in calibrated])
+    lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
+    measured, required = np.array([e.measured for e in items]), np.isfinite(r)
+    for h in going:
+        h.trust = TRUST_START  # a new local search: the refit's region had shrunk on noise
+    for k in range(HOLD_ROUNDS):
+        active = []
+        for h in going:
+            mine = _on_seeds(h, n)
+            best = min(mine, key=lambda e: e.chi2)
+            ev = propose(r, jw, sigma, x0, lower, upper, h.probe, correction(Hypothesis(h.name, h.probe, mine), r, jw,
+                                                                             sigma, x0), best.coded, h.trust)
+            if (k and not unfinished(best, ev, tau_again)) or any(
+                    np.allclose(ev.coded, e.coded) and np.allclose(ev.magnitude, e.magnitude) for e in mine):
+                continue
+            ev.seeds, ev.continued = n, True
+            active.append((h, ev, best))
+        if not active:
+            break
+        results = evaluator.run([_point_of(study, point, calibrated, h, ev) for h, ev, _ in active], seeds,
+                                label=f"diagnose: round {k + 1} on the confirmation's seeds "
+                                      f"({', '.join(h.name for h, _, _ in active)}: best points that did not hold)")
+        for (h, ev, best), runs in zip(active, results):
+            _record(h, ev, runs, items, measured, sigma, required)
+            adapt_trust(h, ev, best.chi2, best.coded)
+    pairs = []
+    for h in going:
+        best = min(_on_seeds(h, n), key=lambda e: e.chi2)
+        if best.continued:
+            pairs.append((h, _again(best, len(fresh), len(items))))
+    if pairs:
+        _run_again(evaluator, study, point, calibrated, sens, pairs, fresh, items,
+                   "diagnose: the continued refits' best points on seeds of their own")
+    return [h.name for h in going]
 
 
 def to_settle(result: dict) -> list[str]:

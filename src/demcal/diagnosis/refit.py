@@ -28,6 +28,12 @@ CONFIRM_FACTOR times as many as the refit's, and those chi2 values, with their s
 the ones judged (`best` returns the confirmation). A candidate whose gain passes every bar of "beyond
 noise" but the seed noise's is undecided: its point and the baseline's (at the calibrated point too) run
 on SETTLE_FACTOR times the confirmation's seeds (`settle` in diagnose.py), and those means are judged.
+
+A best point whose confirmation is worse than the refit's measurement of it by more than the seed noise of
+the two (`held`) was carried by the luck of its few seeds: a first crack that scatters between specimens
+fits on two and not on four. That refit, and the baseline's with the same budget, continues for up to
+HOLD_ROUNDS rounds on the confirmation's seeds from the confirmed point (`continue_unheld` in diagnose.py),
+and a new best point is confirmed again on seeds of its own.
 """
 from __future__ import annotations
 
@@ -46,6 +52,7 @@ ROUNDS = 2
 CONFIRM_FACTOR = 2  # a confirmation runs this many times the refit's seeds
 SETTLE_FACTOR = 2  # an undecided comparison runs on this many times the confirmation's seeds
 EXTRA_ROUNDS = 4  # at most this many more for a hypothesis whose refit has not finished (`unfinished`)
+HOLD_ROUNDS = 4  # at most this many on the confirmation's seeds for a refit whose best point did not hold
 TRUST_START, TRUST_MAX, TRUST_MIN = 0.3, 0.6, 0.02  # coded units of the calibration ranges
 GRID = {1: 41, 2: 21}  # grid points per magnitude, by the number of the effect's parameters; more: 9
 
@@ -64,6 +71,7 @@ class Evaluation:
     origin: str = ""  # a baseline control: the candidate whose refitted calibrated coordinates it ran at
     confirmed: bool = False  # the best point run again on seeds of its own (`confirm` in diagnose.py)
     seeds: int = 0  # how many seeds its means are over (0: the diagnosis's replicates)
+    continued: bool = False  # a round on the confirmation's seeds, after its best point did not hold (`held`)
     at_calibrated: bool = False  # the baseline at the calibrated point itself, on confirmation seeds (`settle`)
 
     @property
@@ -214,3 +222,13 @@ def unfinished(best: Evaluation | None, proposal: Evaluation, tau: np.ndarray) -
         return False
     margin = max(REFIT_RESOLUTION, 3.0 * chi2_noise_sd(best.z, tau))
     return best.chi2 - proposal.predicted_chi2 > margin
+
+
+def held(refit: Evaluation, again: Evaluation, tau_refit: np.ndarray, tau_again: np.ndarray) -> bool:
+    """Did a refit's best point hold on seeds of its own: its confirmation's chi2 exceeds the refit's
+    measurement of the point by no more than noise (3 sd of the two chi2 values' seed noise, and at least
+    REFIT_RESOLUTION)? A failed confirmation is not luck of the seeds: it counts as held (it cannot win)."""
+    if not (math.isfinite(again.chi2) and math.isfinite(refit.chi2)):
+        return True
+    sd = math.hypot(chi2_noise_sd(refit.z, tau_refit), chi2_noise_sd(again.z, tau_again))
+    return again.chi2 - refit.chi2 <= max(REFIT_RESOLUTION, 3.0 * sd)

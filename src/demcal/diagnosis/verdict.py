@@ -131,6 +131,7 @@ def _hypothesis_row(h: Hypothesis, items, calibrated, n: int, p: int) -> dict:
                         "predicted_chi2": None if ev.origin or ev.confirmed else ev.predicted_chi2, "chi2": ev.chi2,
                         "failures": ev.failures, **({"at_refit_of": ev.origin} if ev.origin else {}),
                         **({"confirmation": True, "seeds": ev.seeds} if ev.confirmed else {}),
+                        **({"continued": True, "seeds": ev.seeds} if ev.continued else {}),
                         **({"at_calibrated_point": True} if ev.at_calibrated else {})}
                        for ev in h.evaluations],
             "parameters_added": k, "aic": chi2 + 2 * (p + k), "bic": chi2 + (p + k) * math.log(max(n, 1))}
