@@ -743,3 +743,29 @@ def test_a_refit_whose_best_point_held_is_not_continued(tmp_path):
     assert continue_unheld(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm,
                            [RECONFIRM_SEED_BASE + i for i in range(1, 5)], items) == []
     assert len(runs.points) == done
+
+
+def test_a_candidate_below_the_baselines_confirmation_is_confirmed_too(tmp_path):
+    # the baseline's refit measured chi2 16 (z -2.83, both heaps) on its two seeds, cohesion's 20: cohesion
+    # did not beat it and was not confirmed. On its own four seeds the baseline misses by 6 deg (chi2 58):
+    # judged against that, cohesion's 20 of two seeds would look like a gain; confirmed, it is as far off
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, _confirm, confirm_rest
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", [-6.0, -6.0], {"cohesion": (0.8, [-3.16, -3.16])},
+                                                {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]},
+                                                baseline_refit=[-2.83, -2.83])
+    measured = {e.test: e.measured for e in items}
+    off = {t: measured[t] - 6.0 for t in measured}
+    runs = _RunsBy(with_effect=off, without=off)
+    seeds = [CONFIRM_SEED_BASE + i for i in range(1, 5)]
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items)
+    assert len(runs.points) == 1 and not hyps[1].best.confirmed
+    unfair = analyse(study, sens, cal, hyps, items)
+    assert unfair["candidates"][0]["chi2_after"] < unfair["baseline"]["chi2_after"]
+    assert confirm_rest(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items) == ["cohesion"]
+    assert runs.seeds == seeds and runs.points[-1][0].model.effects == ("cohesion",)
+    assert hyps[1].best.confirmed and hyps[1].best.seeds == 4
+    d = analyse(study, sens, cal, hyps, items)
+    assert d["candidates"][0]["chi2_after"] == pytest.approx(d["baseline"]["chi2_after"])
+    assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] != "missing", d["verdict"]
+    # nothing left to confirm: no second batch
+    assert confirm_rest(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items) == []

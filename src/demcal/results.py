@@ -247,6 +247,8 @@ class Diagnosis(Record):
     # refits whose confirmed point did not hold, continued on the confirmation's seeds: hypotheses, seeds,
     # reconfirm_seeds (empty: none needed)
     continued: dict | None = optional_field()  # absent from older results
+    # candidates confirmed after the baseline's confirmation came out above their refit's chi2
+    confirmed_late: list[str] | None = optional_field()  # absent from older results
     held_at_bounds: dict[str, str] | None = optional_field()  # calibrated parameters at a bound: low | high
 
 

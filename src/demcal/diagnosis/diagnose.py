@@ -13,7 +13,9 @@ Every number a verdict rests on is measured with real solver runs:
    seed noise's is settled by more seeds (`settle`): its point and the baseline's run on twice the
    confirmation's seeds. A refit whose confirmed point is worse than the refit measured it by more than
    noise (its few seeds were lucky) continues on the confirmation's seeds, and the baseline's with it
-   (`continue_unheld`).
+   (`continue_unheld`). A candidate whose refit did not beat the baseline's refit but lies below the
+   baseline's confirmation is confirmed too (`confirm_rest`): no chi2 of a refit's few seeds is judged
+   against a confirmed one.
    The baseline's refit also says whether the calibration it starts from was at a local optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit with the standard errors of the means, the trend each
@@ -182,12 +184,14 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     reconfirm_seeds = [RECONFIRM_SEED_BASE + i for i in range(1, len(confirm_seeds) + 1)]
     continued = continue_unheld(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, reconfirm_seeds,
                                 items)
+    late = confirm_rest(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
     result = analyse(study, sens, calibrated, hypotheses, items, scatter)
     undecided = to_settle(result)
     settle_seeds = []
     if undecided:
         settle_seeds = [CONFIRM_SEED_BASE + i for i in range(1, SETTLE_FACTOR * len(confirm_seeds) + 1)]
         settle(evaluator, study, point, calibrated, sens, hypotheses, undecided, settle_seeds, items)
+        late += confirm_rest(evaluator, study, point, calibrated, sens, hypotheses, confirm_seeds, items)
         result = analyse(study, sens, calibrated, hypotheses, items, scatter)
     rows = {c["effect"]: c for c in result["candidates"]}
     for tie in result["indistinguishable"]:
@@ -202,6 +206,7 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                    "confirm_seeds": confirm_seeds,
                    "continued": {"hypotheses": continued, "seeds": confirm_seeds if continued else [],
                                  "reconfirm_seeds": reconfirm_seeds if continued else []},
+                   "confirmed_late": late,
                    "settled": {"candidates": undecided, "seeds": settle_seeds},
                    "refused": refused, "runs": vars(evaluator.count), "failures": sens.failures})
     if write:
@@ -323,6 +328,22 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
     pairs = [(h, _again(h.best, len(seeds), len(items))) for h in [base] + contenders]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                "diagnose: the best points on seeds of their own")
+
+
+def confirm_rest(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds,
+                 items) -> list[str]:
+    """Candidates not confirmed (their refit did not beat the baseline's) whose refit chi2 now lies below the
+    baseline's confirmed one (that came out worse than its refit): their best points on the confirmation's
+    `seeds` too, in one batch, so that no chi2 from a refit's few seeds is judged against a confirmed one.
+    Returns the candidates run."""
+    base = hypotheses[0]
+    if base.best is None or not base.best.confirmed:
+        return []
+    rest = [h for h in hypotheses[1:] if h.best is not None and not h.best.confirmed and h.best.chi2 < base.best.chi2]
+    if rest:
+        _run_again(evaluator, study, point, calibrated, sens, [(h, _again(h.best, len(seeds), len(items))) for h in rest],
+                   seeds, items, "diagnose: refits below the baseline's confirmation, on seeds of their own")
+    return [h.name for h in rest]
 
 
 def _on_seeds(h: Hypothesis, seeds: int) -> list[Evaluation]:
