@@ -316,9 +316,11 @@ def test_a_candidate_is_judged_by_its_best_point_run_again_not_by_its_luckiest_r
     off = {"heap": measured["heap"] - 6.0, "heap_big": measured["heap_big"] - 6.0}
     runs = _RunsBy(with_effect={"heap": measured["heap"] - 5.8, "heap_big": measured["heap_big"] - 6.1}, without=off)
     _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, [CONFIRM_SEED_BASE + i for i in range(1, 5)], items)
-    assert len(runs.points) == 2 and runs.seeds == [3001, 3002, 3003, 3004]
-    (base_point, cohesion_point) = runs.points
+    assert len(runs.points) == 3 and runs.seeds == [3001, 3002, 3003, 3004]
+    (calibrated_point, base_point, cohesion_point) = runs.points
+    assert calibrated_point[0] is study and calibrated_point[1]["friction_pp"] == pytest.approx(0.0)
     assert base_point[0] is study and cohesion_point[0].model.effects == ("cohesion",)
+    assert hyps[0].evaluations[-2].at_calibrated and hyps[0].evaluations[-2].seeds == 4
     assert cohesion_point[1]["cohesion_energy_density_J_m3"] > 0  # at the magnitude its refit found
     assert hyps[1].best.confirmed and hyps[1].best.seeds == 4 and hyps[0].best.confirmed
     d = analyse(study, sens, cal, hyps, items)
@@ -758,7 +760,7 @@ def test_a_candidate_below_the_baselines_confirmation_is_confirmed_too(tmp_path)
     runs = _RunsBy(with_effect=off, without=off)
     seeds = [CONFIRM_SEED_BASE + i for i in range(1, 5)]
     _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items)
-    assert len(runs.points) == 1 and not hyps[1].best.confirmed
+    assert len(runs.points) == 2 and not hyps[1].best.confirmed  # the calibrated point and the baseline's best
     unfair = analyse(study, sens, cal, hyps, items)
     assert unfair["candidates"][0]["chi2_after"] < unfair["baseline"]["chi2_after"]
     assert confirm_rest(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items) == ["cohesion"]
@@ -769,3 +771,21 @@ def test_a_candidate_below_the_baselines_confirmation_is_confirmed_too(tmp_path)
     assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] != "missing", d["verdict"]
     # nothing left to confirm: no second batch
     assert confirm_rest(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, seeds, items) == []
+
+
+def test_the_calibrated_points_own_seeds_are_not_the_reference_once_its_confirmation_misses(tmp_path):
+    # the calibration chose its point on its seeds: there the heaps miss by 1.5 deg (chi2 3.6); on the
+    # confirmation's four they miss by 6 (chi2 58), as the baseline's refit point does, while cohesion's
+    # point fits. Judged against the lucky 3.6, cohesion's gain would be within chi2_99(1); against the
+    # calibrated point's confirmation it is beyond noise
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, _confirm
+    args = ([-1.5, -1.5], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, baseline_refit=[-1.0, -1.0])
+    before = analyse(study, sens, cal, hyps, items)
+    assert not before["candidates"][0]["beyond_noise"], before["verdict"]
+    measured = {e.test: e.measured for e in items}
+    runs = _RunsBy(with_effect={t: measured[t] + 0.2 for t in measured}, without={t: measured[t] - 6.0 for t in measured})
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, [CONFIRM_SEED_BASE + i for i in range(1, 5)], items)
+    d = analyse(study, sens, cal, hyps, items)
+    assert d["baseline"]["chi2_best"] == pytest.approx(2 * (6.0 / math.sqrt(1.25)) ** 2)
+    assert d["candidates"][0]["beyond_noise"] and d["verdict_kind"] == "missing", d["verdict"]

@@ -8,8 +8,8 @@ Every number a verdict rests on is measured with real solver runs:
 2. Refits (refit.py): the baseline (the calibrated parameters alone) and each candidate (those plus the
    effect's magnitude) get the same budget of real evaluations on fresh seeds. The best point of the
    baseline and of each candidate that beat it is then run again on seeds of its own, twice as many
-   (`_confirm`): the chi2 judged is that point's, not the luckiest of several noisy values, and carries
-   less seed noise. When no candidate leads, one whose gain passes every bar of "beyond noise" but the
+   (`_confirm`), and the calibrated point with them: the chi2 judged is that point's, not the luckiest of
+   several noisy values, and carries less seed noise. When no candidate leads, one whose gain passes every bar of "beyond noise" but the
    seed noise's is settled by more seeds (`settle`): its point and the baseline's run on twice the
    confirmation's seeds. A refit whose confirmed point is worse than the refit measured it by more than
    noise (its few seeds were lucky) continues on the confirmation's seeds, and the baseline's with it
@@ -319,13 +319,18 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
              items) -> None:
     """The best point of the baseline and of each contender (a candidate whose refit beat the baseline's;
     the MAX_CONFIRMED lowest) run again on `seeds`, all in one batch: the chi2 each is judged by is then
-    the chi2 of its point, not the luckiest of several noisy ones, with the seed noise of more seeds."""
+    the chi2 of its point, not the luckiest of several noisy ones, with the seed noise of more seeds. The
+    calibrated point runs on them too: the calibration chose it on the seeds its chi2 was measured on, so
+    that chi2 carries their luck as a refit's best does, and the baseline is judged by confirmations only."""
     base = hypotheses[0]
     if base.best is None:
         return
     contenders = sorted((h for h in hypotheses[1:] if h.best is not None and h.best.chi2 < base.best.chi2),
                         key=lambda h: h.best.chi2)[:MAX_CONFIRMED]
-    pairs = [(h, _again(h.best, len(seeds), len(items))) for h in [base] + contenders]
+    n = len(items)
+    at_calibrated = Evaluation(np.array([u.x0 for u in calibrated]), np.zeros(0), np.full(n, math.nan), confirmed=True,
+                               seeds=len(seeds), at_calibrated=True)
+    pairs = [(base, at_calibrated)] + [(h, _again(h.best, len(seeds), n)) for h in [base] + contenders]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                "diagnose: the best points on seeds of their own")
 

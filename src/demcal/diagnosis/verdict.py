@@ -211,7 +211,8 @@ def analyse(study: Study, sens, calibrated, hypotheses: list[Hypothesis], items,
     base = hypotheses[0]
     base_row = _hypothesis_row(base, items, calibrated, n, p)
     # the baseline's chi2: its best refit point's when lower than the calibrated point's, or whenever the
-    # calibrated point was run again on more seeds (settle): one measurement per point, the best measured
+    # calibrated point was run again on seeds of its own (the confirmation, settle): one measurement per point,
+    # the best measured
     refit = base.best is not None and (base_row["chi2_after"] < chi2_now
                                        or any(e.at_calibrated for e in base.evaluations))
     z0, chi2_0 = (base.best.z, base.best.chi2) if refit else (r, chi2_now)
