@@ -719,7 +719,7 @@ def test_a_refit_whose_best_point_did_not_hold_continues_on_the_confirmations_se
     done = len(runs.points)
     assert continue_unheld(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm, fresh, items) == \
         ["baseline", "cohesion"]
-    rounds = [(label, seeds) for label, seeds in runs.labels[1:]]
+    rounds = runs.labels[1:]
     assert all(seeds == confirm for label, seeds in rounds if "round" in label)
     assert rounds[-1] == ("diagnose: the continued refits' best points on seeds of their own", fresh)
     # the baseline had rounds of its own (the same budget), from its confirmed point

@@ -9,13 +9,13 @@ Every number a verdict rests on is measured with real solver runs:
    effect's magnitude) get the same budget of real evaluations on fresh seeds. The best point of the
    baseline and of each candidate that beat it is then run again on seeds of its own, twice as many
    (`_confirm`), and the calibrated point with them: the chi2 judged is that point's, not the luckiest of
-   several noisy values, and carries less seed noise. When no candidate leads, one whose gain passes every bar of "beyond noise" but the
-   seed noise's is settled by more seeds (`settle`): its point and the baseline's run on twice the
-   confirmation's seeds. A refit whose confirmed point is worse than the refit measured it by more than
-   noise (its few seeds were lucky) continues on the confirmation's seeds, and the baseline's with it
-   (`continue_unheld`). A candidate whose refit did not beat the baseline's refit but lies below the
-   baseline's confirmation is confirmed too (`confirm_rest`): no chi2 of a refit's few seeds is judged
-   against a confirmed one.
+   several noisy values, and carries less seed noise. When no candidate leads, one whose gain passes
+   every bar of "beyond noise" but the seed noise's is settled by more seeds (`settle`): its point and
+   the baseline's run on twice the confirmation's seeds. A refit whose confirmed point is worse than
+   the refit measured it by more than noise (its few seeds were lucky) continues on the confirmation's
+   seeds, and the baseline's with it (`continue_unheld`). A candidate whose refit did not beat the
+   baseline's refit but lies below the baseline's confirmation is confirmed too (`confirm_rest`): no
+   chi2 of a refit's few seeds is judged against a confirmed one.
    The baseline's refit also says whether the calibration it starts from was at a local optimum.
 3. Signatures: across tests of one geometry that differ in a condition (heap size, pressure, speed) the
    residual trend in the observable's unit with the standard errors of the means, the trend each
@@ -232,6 +232,13 @@ def _probes(evaluator: Evaluator, study: Study, point: dict[str, float], allowed
     return probes, runs
 
 
+def _surrogate(sens, calibrated):
+    """What every refit's surrogate is built from: the calibrated point's residual, the sensitivities to the
+    calibrated parameters and the sigmas (z units), and the calibrated point and bounds (coded units)."""
+    return (sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma, np.array([u.x0 for u in calibrated]),
+            np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated]))
+
+
 def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds, items):
     """ROUNDS real evaluations of every hypothesis (all hypotheses of a round in one batch), then up to
     EXTRA_ROUNDS more for each hypothesis whose surrogate, corrected at its real points, still predicts
@@ -240,9 +247,7 @@ def _refit(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
     that had not finished. Each hypothesis's trust region follows its own real runs (`adapt_trust`);
     its steps start from its best real point once that beats the calibrated point, else from the
     calibrated point."""
-    r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
-    x0 = np.array([u.x0 for u in calibrated])
-    lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
+    r, jw, sigma, x0, lower, upper = _surrogate(sens, calibrated)
     measured = np.array([e.measured for e in items])
     required = np.isfinite(r)
     tau = seed_noise(sens)
@@ -328,9 +333,8 @@ def _confirm(evaluator: Evaluator, study: Study, point: dict[str, float], calibr
     contenders = sorted((h for h in hypotheses[1:] if h.best is not None and h.best.chi2 < base.best.chi2),
                         key=lambda h: h.best.chi2)[:MAX_CONFIRMED]
     n = len(items)
-    at_calibrated = Evaluation(np.array([u.x0 for u in calibrated]), np.zeros(0), np.full(n, math.nan), confirmed=True,
-                               seeds=len(seeds), at_calibrated=True)
-    pairs = [(base, at_calibrated)] + [(h, _again(h.best, len(seeds), n)) for h in [base] + contenders]
+    pairs = [(base, _at_calibrated(calibrated, len(seeds), n))]
+    pairs += [(h, _again(h.best, len(seeds), n)) for h in [base] + contenders]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                "diagnose: the best points on seeds of their own")
 
@@ -346,8 +350,9 @@ def confirm_rest(evaluator: Evaluator, study: Study, point: dict[str, float], ca
         return []
     rest = [h for h in hypotheses[1:] if h.best is not None and not h.best.confirmed and h.best.chi2 < base.best.chi2]
     if rest:
-        _run_again(evaluator, study, point, calibrated, sens, [(h, _again(h.best, len(seeds), len(items))) for h in rest],
-                   seeds, items, "diagnose: refits below the baseline's confirmation, on seeds of their own")
+        pairs = [(h, _again(h.best, len(seeds), len(items))) for h in rest]
+        _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
+                   "diagnose: refits below the baseline's confirmation, on seeds of their own")
     return [h.name for h in rest]
 
 
@@ -383,9 +388,7 @@ def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float],
     if not unheld:
         return []
     going = [hypotheses[0]] + [h for h in unheld if h is not hypotheses[0]]  # _confirm ran the baseline
-    r, jw, sigma = sens.residual, sens.columns([u.name for u in calibrated]), sens.sigma
-    x0 = np.array([u.x0 for u in calibrated])
-    lower, upper = np.array([u.lower for u in calibrated]), np.array([u.upper for u in calibrated])
+    r, jw, sigma, x0, lower, upper = _surrogate(sens, calibrated)
     measured, required = np.array([e.measured for e in items]), np.isfinite(r)
     for h in going:
         h.trust = TRUST_START  # a new local search: the refit's region had shrunk on noise
@@ -442,12 +445,16 @@ def settle(evaluator: Evaluator, study: Study, point: dict[str, float], calibrat
     if base.best is None:
         return
     n = len(items)
-    at_calibrated = Evaluation(np.array([u.x0 for u in calibrated]), np.zeros(0), np.full(n, math.nan), confirmed=True,
-                               seeds=len(seeds), at_calibrated=True)
-    pairs = [(base, at_calibrated), (base, _again(base.best, len(seeds), n))]
+    pairs = [(base, _at_calibrated(calibrated, len(seeds), n)), (base, _again(base.best, len(seeds), n))]
     pairs += [(h, _again(h.best, len(seeds), n)) for h in hypotheses[1:] if h.name in undecided and h.best is not None]
     _run_again(evaluator, study, point, calibrated, sens, pairs, seeds, items,
                f"diagnose: {', '.join(undecided)} undecided by the seed noise: more seeds")
+
+
+def _at_calibrated(calibrated, seeds: int, n: int) -> Evaluation:
+    """A new measurement of the calibrated point itself, the baseline's, on `seeds` seeds of their own."""
+    return Evaluation(np.array([u.x0 for u in calibrated]), np.zeros(0), np.full(n, math.nan), confirmed=True,
+                      seeds=seeds, at_calibrated=True)
 
 
 def _again(best: Evaluation, seeds: int, n: int) -> Evaluation:

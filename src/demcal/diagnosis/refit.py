@@ -72,7 +72,7 @@ class Evaluation:
     confirmed: bool = False  # the best point run again on seeds of its own (`confirm` in diagnose.py)
     seeds: int = 0  # how many seeds its means are over (0: the diagnosis's replicates)
     continued: bool = False  # a round on the confirmation's seeds, after its best point did not hold (`held`)
-    at_calibrated: bool = False  # the baseline at the calibrated point itself, on confirmation seeds (`settle`)
+    at_calibrated: bool = False  # the baseline at the calibrated point itself, on seeds of its own (confirm, settle)
 
     @property
     def predicted_chi2(self) -> float:
