@@ -50,7 +50,7 @@ PEER_TOOLS = ("grainlearning", "grainlearning-2x", "acces")  # run with --peers-
 OPTUNA_TOOLS = ("optuna-tpe", "optuna-cmaes")  # run with demcal's Python (Optuna is one of its libraries)
 OPTUNA_TRIALS = 100
 METHODS = ("demcal-doe", "demcal-least-squares", *PEER_TOOLS, *OPTUNA_TOOLS)
-MEASUREMENT_SEEDS = 3  # the hidden point's model is the mean of seeds 501-503
+REFERENCE = "hidden-point"  # the hidden point itself, verified like an answer (peer_table.py shows it apart)
 
 
 def demcal(*args: str, quiet: bool = True) -> dict:
@@ -69,25 +69,31 @@ def store_runs(folder: Path) -> list[dict]:
 
 
 def measured_set(problem: Problem, k: int, hidden: dict[str, float]) -> dict[tuple[str, str], tuple[float, float]]:
-    """(test, observable) -> (measured value, std) at hidden point k: the model there (mean of seeds
-    501-503) plus Gaussian noise of the std (noise generator seeded by k); made once, kept in the work
-    folder. A std of None in the problem is RELATIVE_STD of the value."""
+    """(test, observable) -> (measured value, std) at hidden point k, measured on the problem's specimens
+    (seeds 501, ...; peer_problems.py says how each observable is reported); the noise generator is
+    seeded by k. Made once, kept in the work folder."""
     path = WORK / problem.name / f"measured-p{k}.json"
     if path.is_file():
         return {tuple(key.split("|")): tuple(v) for key, v in json.loads(path.read_text()).items()}
-    from demcal.diagnosis.synthetic import synthetic_measurements
+    from demcal.diagnosis.synthetic import specimens
     from demcal.study import load
     truth = WORK / problem.name / "truth"
     truth.mkdir(parents=True, exist_ok=True)
     (truth / "study.toml").write_text(problem.study_text(None, "demcal-least-squares"))
     study = load(truth)
-    model = synthetic_measurements(study, {**study.parameter_values(), **hidden},
-                                   {(t, o): 0.0 for t, o, _ in problem.observables}, replicates=MEASUREMENT_SEEDS)
+    measured = specimens(study, {**study.parameter_values(), **hidden}, [(t, o) for t, o, _ in problem.observables],
+                         replicates=problem.specimens)
     rng = np.random.default_rng(1000 + k)
     out = {}
     for t, o, std in problem.observables:
-        sd = std if std is not None else RELATIVE_STD * abs(model[(t, o)])
-        out[(t, o)] = (float(model[(t, o)] + rng.normal(0.0, sd)), float(sd))
+        values = measured[(t, o)]
+        if len(values) < problem.specimens:
+            raise RuntimeError(f"hidden point {k}: {problem.specimens - len(values)} specimen(s) of {t} failed")
+        if std is not None:
+            out[(t, o)] = (float(values.mean() + rng.normal(0.0, std)), float(std))
+        else:  # each specimen with its preparation and instrument scatter; the laboratory's mean and std
+            lab = values * (1.0 + rng.normal(0.0, RELATIVE_STD, len(values)))
+            out[(t, o)] = (float(lab.mean()), float(lab.std(ddof=1)))
     path.write_text(json.dumps({"|".join(key): v for key, v in out.items()}, indent=1) + "\n")
     return out
 
@@ -181,14 +187,40 @@ def one(problem: Problem, k: int, hidden: dict, method: str, seed: int, workers:
     runs = store_runs(folder)
     checked = verify(problem, folder, measured, method, answer)
     to_answer = len(runs) - own_verify
+    return record(problem, k, hidden, method, seed, answer, checked, to_answer, stopped_by, start, tool_version,
+                  first_hit_runs=first_hit(problem, runs, measured))
+
+
+def record(problem: Problem, k: int, hidden: dict, method: str, seed: int, answer: dict, checked: dict,
+           to_answer: int, stopped_by: str, start: float, tool_version: str, **extra) -> dict:
+    """One record of results/<problem>.json: an answer, its verification and the runs to it."""
     return {"problem": problem.name, "hidden_point": k, "hidden_coded": problem.coded(hidden).round(4).tolist(),
             "method": method, "seed": seed, "runs": to_answer + checked["runs"], "runs_to_answer": to_answer,
             "verification_runs": checked["runs"], "stopped_by": stopped_by,
             "verified_max_abs_z": checked["max_abs_z"], "verified_z": checked["z"],
             "success": bool(checked["max_abs_z"] <= 2.0),
             "distance_coded": float(np.linalg.norm(problem.coded(answer) - problem.coded(hidden))),
-            "first_hit_runs": first_hit(problem, runs, measured), "answer": answer,
-            "wall_s": round(time.time() - start, 1), "tool_version": tool_version, **versions()}
+            **extra, "answer": answer, "wall_s": round(time.time() - start, 1), "tool_version": tool_version,
+            **versions()}
+
+
+def reference(problem: Problem, k: int, hidden: dict) -> dict:
+    """The hidden point itself verified in the same harness: what the best answer can reach on fresh
+    seeds against the measured set (its noise and its specimens' luck included). Not a tool: no runs
+    to an answer, never in a method's row."""
+    measured = measured_set(problem, k, hidden)
+    folder = WORK / problem.name / f"p{k}-{REFERENCE}"
+    folder.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    checked = verify(problem, folder, measured, REFERENCE, hidden)
+    return record(problem, k, hidden, REFERENCE, 0, hidden, checked, 0, "-", start, "-", first_hit_runs=None,
+                  measured={"|".join(key): v for key, v in measured.items()})
+
+
+def save(path: Path, records: list[dict]) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(records, indent=1) + "\n")
+    tmp.replace(path)  # each finished record at once
 
 
 def main() -> int:
@@ -222,22 +254,29 @@ def main() -> int:
         path = RESULTS / f"{name}.json"
         hidden = problem.hidden_points()
         for k in (int(v) for v in a.points.split(",")):
+            records = json.loads(path.read_text()) if path.is_file() else []
+            if not any(r["hidden_point"] == k and r["method"] == REFERENCE for r in records):
+                try:
+                    ref = reference(problem, k, hidden[k - 1])
+                except RuntimeError as e:
+                    print(f"{name} point {k}: {e}", flush=True)
+                    continue
+                save(path, records + [ref])
+                print(f"{name} point {k}: the hidden point itself verifies with max |z| "
+                      f"{ref['verified_max_abs_z']:.2f}", flush=True)
             for method in a.methods.split(","):
                 records = json.loads(path.read_text()) if path.is_file() else []
                 if any(r["hidden_point"] == k and r["method"] == method and r["seed"] == a.seed for r in records):
                     continue
                 try:
-                    record = one(problem, k, hidden[k - 1], method, a.seed, a.workers, a.peers_python)
+                    done = one(problem, k, hidden[k - 1], method, a.seed, a.workers, a.peers_python)
                 except RuntimeError as e:
                     print(f"{name} point {k} {method}: {e}", flush=True)
                     continue
-                records.append(record)
-                tmp = path.with_suffix(".tmp")
-                tmp.write_text(json.dumps(records, indent=1) + "\n")
-                tmp.replace(path)  # each finished record at once
-                print(f"{name} point {k} {method}: {record['runs']} runs ({record['stopped_by']}), verified max |z| "
-                      f"{record['verified_max_abs_z']:.2f}, distance {record['distance_coded']:.2f}, "
-                      f"{record['wall_s']:.0f} s", flush=True)
+                save(path, records + [done])
+                print(f"{name} point {k} {method}: {done['runs']} runs ({done['stopped_by']}), verified max |z| "
+                      f"{done['verified_max_abs_z']:.2f}, distance {done['distance_coded']:.2f}, "
+                      f"{done['wall_s']:.0f} s", flush=True)
     return 0
 
 

@@ -11,9 +11,18 @@ parameters calibrated with their box, the observables with their measurement std
 Sizes (why): every tool evaluates hundreds of points per hidden point, so the specimens are as small as
 the responses stay meaningful: heaps of 150 and 400 particles of 1.5 mm radius lifted at 0.1 m/s with a
 time step of 0.2 Rayleigh times (about 3 s of one core each here), a 16 mm beam and 4 x 8 mm cylinders
-of 0.5 mm particles (a few seconds each). The measurements are the model at the hidden point (the mean
-of seeds 501-503) plus Gaussian noise of the stated std: the truth is inside the model class, so a
-verified answer is reachable on every hidden point.
+of 0.5 mm particles (a few seconds each).
+
+Measurements: the hidden point's model measured on `specimens` seeds (501, 502, ...), as a laboratory
+measures specimens. An observable with a stated std (smoke, heap; the drop and the inclined plane are
+deterministic, with no specimen scatter to take a std from) is the specimens' mean plus Gaussian noise
+of that std. One without (bonded) is reported as a laboratory reports it: each specimen's value with
+RELATIVE_STD of preparation and instrument scatter on top of its packing's, their mean, and their
+sample std. A bonded
+specimen of a few hundred particles scatters 15-35 % between packings in compression: a stated 5 % would
+put a 3-seed mean several of its own std from the model's expectation, where no answer verifies (the
+hidden point itself did not: max |z| 3.99 on point 1). The truth is inside the model class; whether the
+hidden point itself verifies is measured and recorded (method "hidden-point"), not assumed.
 
 Hidden points: a seeded Latin hypercube of HIDDEN_POINTS points over the coded box [-1, 1]^d (one
 point in each fifth of every parameter's range, the two outer fifths included).
@@ -44,6 +53,7 @@ class Problem:
     replicates: int  # seeds per point for demcal's methods (the study's [calibration] replicates)
     verify_replicates: int  # fresh seeds the harness verifies every answer on
     budget_points: int  # the most points any tool may evaluate (each point: every test once per seed)
+    specimens: int = 3  # the hidden point's seeds behind each measured value (the study states n = 5)
     describe: str = ""
     demcal_methods: dict[str, dict] = field(default_factory=dict)  # record's method name -> [calibration] keys
 
@@ -164,7 +174,7 @@ effects = ["bonds"]
     observables=[("bending", "peak_force_N", None), ("bending", "elastic_slope_N_mm", None),
                  ("compression", "peak_force_N", None), ("compression", "elastic_slope_N_mm", None),
                  ("tension", "peak_force_N", None)],
-    replicates=2, verify_replicates=3, budget_points=300,
+    replicates=2, verify_replicates=3, budget_points=300, specimens=5,
     demcal_methods={"demcal-doe": DOE, "demcal-least-squares": LEAST_SQUARES})
 
 PROBLEMS = {p.name: p for p in (SMOKE, HEAP, BONDED)}

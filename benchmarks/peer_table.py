@@ -17,6 +17,7 @@ PROBLEMS = ("smoke", "heap", "bonded")
 DEFAULT = "demcal-doe"  # demcal's default method
 HIDDEN_POINTS = 5  # peer_problems.HIDDEN_POINTS (not imported: this table needs only the records)
 PEERS = ("grainlearning", "grainlearning-2x", "acces", "optuna-tpe", "optuna-cmaes")
+REFERENCE = "hidden-point"  # peer_benchmark.REFERENCE: the hidden point itself, verified like an answer
 
 
 def _median(values: list) -> str:
@@ -57,7 +58,19 @@ def goal(problem: str, table: dict[str, dict]) -> str:
             f"{best['runs']:g} (ratio {mine['runs'] / best['runs']:.2f}): goal {'met' if ok else 'NOT met'}.")
 
 
+def reference(refs: list[dict]) -> str:
+    """What the hidden points themselves reach in the harness: the ceiling a tool's answer is read against."""
+    refs = sorted(refs, key=lambda r: r["hidden_point"])
+    if not refs:
+        return "The hidden points themselves: not verified yet."
+    each = ", ".join(f"point {r['hidden_point']} {r['verified_max_abs_z']:.2f}" for r in refs)
+    return (f"The hidden point itself, verified in the same harness, has every abs z <= 2 on "
+            f"{sum(r['success'] for r in refs)} of {len(refs)} points (worst abs z: {each}).")
+
+
 def table(problem: str, records: list[dict]) -> list[str]:
+    refs = [r for r in records if r["method"] == REFERENCE]
+    records = [r for r in records if r["method"] != REFERENCE]
     t = rows(records)
     lines = [f"**{problem}** ({len({r['hidden_point'] for r in records})} hidden points)", "",
              "| method | verified (every abs z <= 2) | runs, median | stopped itself | worst abs z, median | "
@@ -70,6 +83,7 @@ def table(problem: str, records: list[dict]) -> list[str]:
         lines.append(f"| {m} | {r['success']} of {r['points']} | {r['runs']:g} | {r['own_rule']} of {r['points']} | "
                      f"{r['worst_z']:.2f} | {r['distance']:.2f} | {r['first_hit']} ({r['hits_found']} of "
                      f"{r['points']} found one) |")
+    lines += ["", reference(refs)]
     if problem != "smoke":
         lines += ["", goal(problem, t)]
     return lines
