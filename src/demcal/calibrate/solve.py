@@ -50,7 +50,7 @@ def solve(predictors: list[Predictor], targets: list[float], dim: int, weights: 
         if all(np.linalg.norm(x - y) > 1e-3 for y in distinct):
             distinct.append(x)
     notes = [] if met else [f"no point in the design box meets every target; closest distance {best ** 0.5:.3g} "
-                            "(relative): consider widening the ranges"]
+                            "(relative)"]
     start = min(distinct, key=np.linalg.norm)
     chosen = start
     if met:

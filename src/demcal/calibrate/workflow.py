@@ -197,11 +197,88 @@ class Calibration(CalibrationMethod):
                 "bracket": bracket, "best_point": self._point(self.factors, dict(zip(names, coded_points[best])))}
 
     def rsm(self, climbed: dict) -> dict:
+        """Response-surface rounds (sequential RSM). After a round whose chosen point lies on its box's
+        edge, a round of the same size centred on that point (the box moves); after one that cannot meet
+        its targets from a point inside its box, one twice its size (the box grows); after one whose
+        surface misses its own design runs by more than the measurements' std (lack of fit), one half its
+        size around the chosen point (a quadratic is closer to the truth on a smaller box). At most
+        `rounds`; the decision uses the design runs only, never the verification."""
         cfg = self.config.table("rsm")
-        factors = climbed["bracket"]
+        box = climbed["bracket"]
+        names = [f.name for f in box]
+        held = {f.name: climbed["best_point"][f.name] for f in self.factors if f.name not in names}
+        hull = {f.name: self._hull(f, b) for f in self.factors for b in box if b.name == f.name}
+        rounds = []
+        for number in range(1, cfg["rounds"] + 1):
+            surface = self._rsm_round(box, held, output_folder(self.out, f"rsm_round{number}"))
+            coded = dict(zip(names, surface.pop("coded")))
+            step = self._next_box(box, coded, surface, hull, cfg["alpha"])
+            rounds.append({"round": number, "box": {f.name: [f.low, f.high] for f in box}, "met": surface["met"],
+                           "chosen": {n: surface["chosen"][n] for n in names}, "next": step[0]})
+            if step[1] is None:
+                break
+            if number == cfg["rounds"]:
+                rounds[-1]["next"] = f"{step[0]}, but the {cfg['rounds']} round(s) of calibration.rsm.rounds are used"
+                self.notes.append(f"rsm: the last round would have been followed by another ({step[0]}); "
+                                  "more rounds (calibration.rsm.rounds) may come closer")
+                break
+            box = step[1]
+        for path in (self.out / f"rsm_round{len(rounds)}").iterdir():  # the answer's round, where reports look
+            atomic_write(self.out / path.name, path.read_text())
+        surface["rounds"] = rounds
+        self.notes += surface["notes"]  # the answer's round's (an earlier round's unmet target was moved on from)
+        return surface
+
+    @staticmethod
+    def _hull(factor: designs.Factor, bracket: designs.Factor) -> tuple[float, float]:
+        """Where a round's box may go: the study's range, and wherever the ascent's bracket went beyond it."""
+        return min(factor.low, bracket.low), max(factor.high, bracket.high)
+
+    def _next_box(self, box: list[designs.Factor], coded: dict[str, float], surface: dict,
+                  hull: dict[str, tuple[float, float]], alpha: float) -> tuple[str, list[designs.Factor] | None]:
+        """(why, the next round's box) after a round; the box None when the round's answer stands."""
+        def shifted(half: float) -> list[designs.Factor]:
+            out = []
+            for f in box:
+                lo, hi = hull[f.name]
+                ends = [float(f.to_actual(coded[f.name] - half)), float(f.to_actual(coded[f.name] + half))]
+                span = ends[1] - ends[0] if not f.log else math.log10(ends[1] / ends[0])
+                if ends[0] < lo:  # slide back inside, keeping the width where the hull allows it
+                    ends = [lo, min(hi, lo + span if not f.log else lo * 10**span)]
+                if ends[1] > hi:
+                    ends = [max(lo, hi - span if not f.log else hi / 10**span), hi]
+                out.append(designs.Factor(f.name, ends[0], ends[1], f.log, f.unit))
+            return out
+
+        hull_edge = {f.name: (float(f.to_coded(hull[f.name][0])), float(f.to_coded(hull[f.name][1]))) for f in box}
+        on_edge = [n for n, x in coded.items()
+                   if (x >= 0.95 and hull_edge[n][1] > 1.0 + 1e-6) or (x <= -0.95 and hull_edge[n][0] < -1.0 - 1e-6)]
+        if on_edge:
+            return f"moved: the chosen point is on the box's edge in {', '.join(on_edge)}", shifted(1.0)
+        if not surface["met"]:
+            limit = [n for n, x in coded.items() if abs(x) >= 0.95]
+            if limit:
+                return (f"stopped: no point in the box meets every target and the chosen point is on the study's "
+                        f"range limit in {', '.join(limit)}: the answer may lie beyond the study's ranges"), None
+            # inside the box and still short: the responses change too little across it (a flat or stepped
+            # response, e.g. an onset angle read in tilt steps); a box twice the size sees more of them
+            return "grown: no point in the box meets every target, the chosen point is inside it", shifted(2.0)
+        loose = []
+        for (name, fit), measured in zip(surface["fits"].items(), self.measured):
+            lack, pure = fit.lack_of_fit, fit.pure_error
+            if lack is not None and lack.get("p") is not None and lack["p"] >= alpha:
+                continue  # the lack of fit is not significant: the surface is as good as its runs' scatter
+            model_ms = lack["ms"] - (pure["ms"] if pure else 0.0) if lack is not None else fit.residual["ms"]
+            if measured.std > 0 and math.sqrt(max(model_ms, 0.0)) > measured.std:
+                loose.append(f"{name} ({math.sqrt(model_ms):.3g} against a measured std of {measured.std:.3g})")
+        if loose:
+            return f"shrunk: the surface misses its own runs by more than the measurement's std in " \
+                   f"{'; '.join(loose)}", shifted(0.5)
+        return "stopped: the chosen point is inside the box and the surface is as precise as the measurements", None
+
+    def _rsm_round(self, factors: list[designs.Factor], held: dict[str, float], out) -> dict:
+        cfg = self.config.table("rsm")
         names = [f.name for f in factors]
-        held = {f.name: v for f, v in ((f, climbed["best_point"][f.name]) for f in self.factors)
-                if f.name not in names}
         if len(factors) == 1:
             # five levels: a quadratic in one factor keeps 2 residual df even when replicates are identical
             coded = pd.DataFrame({names[0]: [-1.0, -0.5, 0.0, 0.5, 1.0] + [0.0] * (cfg["centre"] - 1)})
@@ -218,7 +295,7 @@ class Calibration(CalibrationMethod):
         points = [{**held, **self._point(factors, row)} for _, row in coded.iterrows()]
         responses = self.evaluate("rsm", points, list(range(1, self.config.replicates + 1)))
         table = pd.concat([design.table().reset_index(drop=True), responses.drop(columns="point")], axis=1)
-        write_table(self.out, "rsm_design", table, f"Response surface: {design.kind} ({'; '.join(design.notes)}); "
+        write_table(out, "rsm_design", table, f"Response surface: {design.kind} ({'; '.join(design.notes)}); "
                     f"held: {held}")
         model = cfg["model"] if len(factors) > 1 or cfg["model"] != "interaction" else "linear"
         fits = {}
@@ -228,9 +305,9 @@ class Calibration(CalibrationMethod):
             full = analyze(data, name, names, model, actual=actual)
             reduced = reduce(data, name, names, model, cfg["alpha"], actual=actual)
             fits[name] = reduced
-            write_json(self.out, f"rsm_anova_{name}", {"full": full.to_json(), "reduced": reduced.to_json()})
+            write_json(out, f"rsm_anova_{name}", {"full": full.to_json(), "reduced": reduced.to_json()})
             steps = "\n".join(f"- removed {s['removed']} (p = {s['p']:.4f})" for s in reduced.steps) or "- none"
-            atomic_write(self.out / f"rsm_anova_{name}.md", 
+            atomic_write(out / f"rsm_anova_{name}.md",
                 "## Full model\n\n" + full.markdown() + "\n## Backward elimination\n\n" + steps +
                 "\n\n## Reduced model\n\n" + reduced.markdown())
         predictors = [(lambda x, a=fits[n]: a.predict_point(dict(zip(names, x)))) for n in self._names()]
@@ -238,15 +315,15 @@ class Calibration(CalibrationMethod):
         chosen = {**held, **self._point(factors, dict(zip(names, solution.chosen)))}
         spread = [{**self._point(factors, dict(zip(names, x)))} for x in solution.solutions]
         spread_frame = pd.DataFrame(spread)
-        write_table(self.out, "rsm_solutions", spread_frame,
+        write_table(out, "rsm_solutions", spread_frame,
                     f"Points meeting the target(s) ({len(spread)} distinct); chosen: {solution.rule}")
         result = {"chosen": chosen, "predicted": dict(zip(self._names(), solution.predicted)),
                   "met": solution.met, "rule": solution.rule, "solutions": len(spread),
                   "solution_ranges": {n: [float(spread_frame[n].min()), float(spread_frame[n].max())]
                                       for n in names},
                   "notes": solution.notes, "fits": fits}
-        self.notes += solution.notes
-        write_json(self.out, "rsm_solution", {k: v for k, v in result.items() if k != "fits"})
+        write_json(out, "rsm_solution", {k: v for k, v in result.items() if k != "fits"})
+        result["coded"] = [float(x) for x in solution.chosen]
         return result
 
     def verify(self, point: dict[str, float]) -> dict:
@@ -282,6 +359,9 @@ class Calibration(CalibrationMethod):
                          + ", ".join(f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in a["bracket"].items()))
         if summary.rsm is not None:
             r = summary.rsm
+            for step in r.get("rounds", []):
+                lines.append(f"  rsm round {step['round']}: box " + ", ".join(
+                    f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in step["box"].items()) + f"; {step['next']}")
             lines.append(f"  rsm: target {'met' if r['met'] else 'NOT met'} on {r['solutions']} distinct "
                          f"solution(s); chosen {r['rule']}")
             for name, value in (summary.calibrated or {}).items():
@@ -304,7 +384,7 @@ class Calibration(CalibrationMethod):
             if until not in ("ascent",):
                 surface = self.rsm(climbed)
                 summary["rsm"] = {k: surface[k] for k in ("predicted", "met", "rule", "solutions",
-                                                         "solution_ranges")}
+                                                         "solution_ranges", "rounds")}
                 summary["parameters"] = {**self.fixed, **surface["chosen"]}
                 summary["calibrated"] = surface["chosen"]
                 if until == "verify":

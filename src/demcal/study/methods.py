@@ -42,7 +42,8 @@ DOE = MethodSettings("doe", {
     "rsm": {"design": Setting("choice", RSM_DESIGNS, "box_behnken"),
             "face": Setting("choice", CCD_FACES, "face_centred"), "centre": Setting("int", Bound(1.0, 50.0), 3),
             "alpha": Setting("number", ALPHA, 0.05),
-            "model": Setting("choice", ("linear", "interaction", "quadratic"), "quadratic")},
+            "model": Setting("choice", ("linear", "interaction", "quadratic"), "quadratic"),
+            "rounds": Setting("int", Bound(1.0, 10.0), 3)},
 })
 
 LEAST_SQUARES = MethodSettings("least_squares", {"least_squares": {
