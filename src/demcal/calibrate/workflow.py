@@ -359,7 +359,7 @@ class Calibration(CalibrationMethod):
                          + ", ".join(f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in a["bracket"].items()))
         if summary.rsm is not None:
             r = summary.rsm
-            for step in r.get("rounds", []):
+            for step in r.get("rounds", []) if len(r.get("rounds", [])) > 1 else []:  # one round: as before
                 lines.append(f"  rsm round {step['round']}: box " + ", ".join(
                     f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in step["box"].items()) + f"; {step['next']}")
             lines.append(f"  rsm: target {'met' if r['met'] else 'NOT met'} on {r['solutions']} distinct "
