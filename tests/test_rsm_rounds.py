@@ -40,18 +40,21 @@ def test_an_answer_inside_a_precise_box_stands():
     assert box is None and why.startswith("stopped")
 
 
-def test_an_answer_on_the_edge_moves_the_box_by_its_own_size():
+def test_an_answer_on_the_edge_moves_the_box_ahead_and_widens_it_there():
     why, box = decide({"a": 1.0, "b": 0.0}, met=False)
     assert why.startswith("moved") and "a" in why
     got = ends(box)
-    assert got["a"] == pytest.approx((0.3, 0.5))  # centred on the answer, same width
-    assert got["b"] == pytest.approx((1e3, 1e5))  # log factor: same decades, same centre
+    assert got["a"] == pytest.approx((0.3, 0.7))  # from the answer back one half-width, ahead three
+    assert got["b"] == pytest.approx((1e3, 1e5))  # not on an edge: same decades, same centre
+    why, box = decide({"a": -1.0, "b": 0.4}, met=False)
+    assert ends(box)["a"] == pytest.approx((0.0, 0.4))  # ahead is down, to -0.1: slid back inside, as wide
+    assert ends(box)["b"] == pytest.approx((1e3 * 10**0.4, 1e5 * 10**0.4))
 
 
 def test_the_box_slides_back_inside_the_study_range_and_an_answer_on_that_limit_stops():
     why, box = decide({"a": 0.0, "b": 1.0}, hull={"a": (0.0, 1.0), "b": (1e2, 3e5)})
     assert why.startswith("moved")
-    assert ends(box)["b"][1] == pytest.approx(3e5) and ends(box)["b"][0] == pytest.approx(3e3)  # two decades
+    assert ends(box)["b"] == pytest.approx((1e2, 3e5))  # four decades ahead, more than the range holds
     why, box = decide({"a": 1.0, "b": 0.0}, met=False, hull={"a": (0.2, 0.4), "b": (1e2, 1e6)})
     assert box is None and "range limit in a" in why
 

@@ -198,7 +198,8 @@ class Calibration(CalibrationMethod):
 
     def rsm(self, climbed: dict) -> dict:
         """Response-surface rounds (sequential RSM). After a round whose chosen point lies on its box's
-        edge, a round of the same size centred on that point (the box moves); after one that cannot meet
+        edge, a round centred on that point, twice as wide in the edge's factors and reaching ahead (the
+        box moves, faster each time); after one that cannot meet
         its targets from a point inside its box, one twice its size (the box grows); after one whose
         surface misses its own design runs by more than the measurements' std (lack of fit), one half its
         size around the chosen point (a quadratic is closer to the truth on a smaller box). At most
@@ -237,11 +238,16 @@ class Calibration(CalibrationMethod):
     def _next_box(self, box: list[designs.Factor], coded: dict[str, float], surface: dict,
                   hull: dict[str, tuple[float, float]], alpha: float) -> tuple[str, list[designs.Factor] | None]:
         """(why, the next round's box) after a round; the box None when the round's answer stands."""
-        def shifted(half: float) -> list[designs.Factor]:
+        def shifted(half: float, ahead: dict[str, float] | None = None) -> list[designs.Factor]:
+            """The box around the chosen point, `half` of this box's half-widths each way; a factor in
+            `ahead` (name -> direction) spans [x - 1, x + 3] in that direction instead: twice the width,
+            reaching ahead, so a narrow box walks to a far answer in a few rounds."""
             out = []
             for f in box:
                 lo, hi = hull[f.name]
-                ends = [float(f.to_actual(coded[f.name] - half)), float(f.to_actual(coded[f.name] + half))]
+                x, d = coded[f.name], (ahead or {}).get(f.name)
+                reach = sorted((x - d, x + 3 * d)) if d else (x - half, x + half)
+                ends = [float(f.to_actual(reach[0])), float(f.to_actual(reach[1]))]
                 span = ends[1] - ends[0] if not f.log else math.log10(ends[1] / ends[0])
                 if ends[0] < lo:  # slide back inside, keeping the width where the hull allows it
                     ends = [lo, min(hi, lo + span if not f.log else lo * 10**span)]
@@ -254,7 +260,8 @@ class Calibration(CalibrationMethod):
         on_edge = [n for n, x in coded.items()
                    if (x >= 0.95 and hull_edge[n][1] > 1.0 + 1e-6) or (x <= -0.95 and hull_edge[n][0] < -1.0 - 1e-6)]
         if on_edge:
-            return f"moved: the chosen point is on the box's edge in {', '.join(on_edge)}", shifted(1.0)
+            return (f"moved: the chosen point is on the box's edge in {', '.join(on_edge)} (the box spans twice "
+                    "as far there)"), shifted(1.0, {n: math.copysign(1.0, coded[n]) for n in on_edge})
         if not surface["met"]:
             limit = [n for n, x in coded.items() if abs(x) >= 0.95]
             if limit:
