@@ -77,3 +77,14 @@ def test_a_surface_less_precise_than_the_measurement_shrinks_the_box():
     assert decide({"a": 0.0, "b": 0.0}, fits=fit(0.005, 0.001, p=0.001))[1] is None
     # deterministic runs (no pure error): the residual itself is the model error
     assert decide({"a": 0.0, "b": 0.0}, fits=fit(None, residual_ms=0.04))[0].startswith("shrunk")
+
+
+def test_a_sliver_of_a_box_moves_on_as_a_quarter_of_the_range_but_shrinks_as_itself():
+    sliver = [designs.Factor("a", 0.49, 0.5), designs.Factor("b", 1e3, 1e5, log=True)]
+    surface = {"met": False, "fits": {"t.y": fit(0.0, 0.0, p=0.9)}}
+    why, box = chain()._next_box(sliver, {"a": 1.0, "b": 0.0}, surface, HULL, alpha=0.05)
+    assert why.startswith("moved")
+    assert ends(box)["a"] == pytest.approx((0.38, 0.63))  # around (0.495 + 0.515) / 2, a quarter of 0..1
+    surface = {"met": True, "fits": {"t.y": fit(0.05, 0.01, p=0.001)}}
+    why, box = chain()._next_box(sliver, {"a": 0.0, "b": 0.0}, surface, HULL, alpha=0.05)
+    assert why.startswith("shrunk") and ends(box)["a"] == pytest.approx((0.4925, 0.4975))

@@ -26,6 +26,7 @@ from .method import CalibrationMethod, CalibrationSummary
 from .solve import solve
 
 STAGES = ("screen", "ascent", "rsm", "verify")
+MIN_HALF_WIDTH = 0.25  # a moved or grown box's least half-width, in the factor's range coded to [-1, 1]
 
 
 def target_name(target: tuple[str, str]) -> str:
@@ -238,16 +239,23 @@ class Calibration(CalibrationMethod):
     def _next_box(self, box: list[designs.Factor], coded: dict[str, float], surface: dict,
                   hull: dict[str, tuple[float, float]], alpha: float) -> tuple[str, list[designs.Factor] | None]:
         """(why, the next round's box) after a round; the box None when the round's answer stands."""
-        def shifted(half: float, ahead: dict[str, float] | None = None) -> list[designs.Factor]:
+        def shifted(half: float, ahead: dict[str, float] | None = None, floor: bool = True) -> list[designs.Factor]:
             """The box around the chosen point, `half` of this box's half-widths each way; a factor in
             `ahead` (name -> direction) spans [x - 1, x + 3] in that direction instead: twice the width,
-            reaching ahead, so a narrow box walks to a far answer in a few rounds."""
+            reaching ahead, so a narrow box walks to a far answer in a few rounds. With `floor`, no factor
+            spans less than a quarter of its range: the ascent brackets a factor that it barely moved by
+            a sliver, and a sliver of a box cannot move that factor to its answer."""
             out = []
             for f in box:
                 lo, hi = hull[f.name]
                 x, d = coded[f.name], (ahead or {}).get(f.name)
                 reach = sorted((x - d, x + 3 * d)) if d else (x - half, x + half)
                 ends = [float(f.to_actual(reach[0])), float(f.to_actual(reach[1]))]
+                whole = designs.Factor(f.name, lo, hi, f.log)
+                wide = [float(v) for v in whole.to_coded(ends)]
+                if floor and wide[1] - wide[0] < 2 * MIN_HALF_WIDTH:
+                    middle = (wide[0] + wide[1]) / 2
+                    ends = [float(whole.to_actual(middle + side * MIN_HALF_WIDTH)) for side in (-1, 1)]
                 span = ends[1] - ends[0] if not f.log else math.log10(ends[1] / ends[0])
                 if ends[0] < lo:  # slide back inside, keeping the width where the hull allows it
                     ends = [lo, min(hi, lo + span if not f.log else lo * 10**span)]
@@ -280,7 +288,7 @@ class Calibration(CalibrationMethod):
                 loose.append(f"{name} ({math.sqrt(model_ms):.3g} against a measured std of {measured.std:.3g})")
         if loose:
             return f"shrunk: the surface misses its own runs by more than the measurement's std in " \
-                   f"{'; '.join(loose)}", shifted(0.5)
+                   f"{'; '.join(loose)}", shifted(0.5, floor=False)
         return "stopped: the chosen point is inside the box and the surface is as precise as the measurements", None
 
     def _rsm_round(self, factors: list[designs.Factor], held: dict[str, float], out) -> dict:
