@@ -200,8 +200,8 @@ class Calibration(CalibrationMethod):
     def rsm(self, climbed: dict) -> dict:
         """Response-surface rounds (sequential RSM). After a round whose chosen point lies on its box's
         edge, a round centred on that point, twice as wide in the edge's factors and reaching ahead (the
-        box moves, faster each time); after one that cannot meet
-        its targets from a point inside its box, one twice its size (the box grows); after one whose
+        box moves, faster each time); after one that cannot meet its targets from a point inside its
+        box, one twice its size (the box grows); after one whose
         surface misses its own design runs by more than the measurements' std (lack of fit), one half its
         size around the chosen point (a quadratic is closer to the truth on a smaller box). At most
         `rounds`; the decision uses the design runs only, never the verification."""
@@ -209,7 +209,8 @@ class Calibration(CalibrationMethod):
         box = climbed["bracket"]
         names = [f.name for f in box]
         held = {f.name: climbed["best_point"][f.name] for f in self.factors if f.name not in names}
-        hull = {f.name: self._hull(f, b) for f in self.factors for b in box if b.name == f.name}
+        study = {f.name: f for f in self.factors}
+        hull = {b.name: self._hull(study[b.name], b) for b in box}
         rounds = []
         for number in range(1, cfg["rounds"] + 1):
             surface = self._rsm_round(box, held, output_folder(self.out, f"rsm_round{number}"))
@@ -247,21 +248,20 @@ class Calibration(CalibrationMethod):
             a sliver, and a sliver of a box cannot move that factor to its answer."""
             out = []
             for f in box:
-                lo, hi = hull[f.name]
                 x, d = coded[f.name], (ahead or {}).get(f.name)
                 reach = sorted((x - d, x + 3 * d)) if d else (x - half, x + half)
-                ends = [float(f.to_actual(reach[0])), float(f.to_actual(reach[1]))]
-                whole = designs.Factor(f.name, lo, hi, f.log)
-                wide = [float(v) for v in whole.to_coded(ends)]
+                whole = designs.Factor(f.name, *hull[f.name], f.log)  # the hull coded to [-1, 1], log or not
+                wide = [float(whole.to_coded(f.to_actual(x))) for x in reach]
                 if floor and wide[1] - wide[0] < 2 * MIN_HALF_WIDTH:
                     middle = (wide[0] + wide[1]) / 2
-                    ends = [float(whole.to_actual(middle + side * MIN_HALF_WIDTH)) for side in (-1, 1)]
-                span = ends[1] - ends[0] if not f.log else math.log10(ends[1] / ends[0])
-                if ends[0] < lo:  # slide back inside, keeping the width where the hull allows it
-                    ends = [lo, min(hi, lo + span if not f.log else lo * 10**span)]
-                if ends[1] > hi:
-                    ends = [max(lo, hi - span if not f.log else hi / 10**span), hi]
-                out.append(designs.Factor(f.name, ends[0], ends[1], f.log, f.unit))
+                    wide = [middle - MIN_HALF_WIDTH, middle + MIN_HALF_WIDTH]
+                span = wide[1] - wide[0]
+                if wide[0] < -1.0:  # slide back inside, keeping the width where the hull allows it
+                    wide = [-1.0, min(1.0, -1.0 + span)]
+                if wide[1] > 1.0:
+                    wide = [max(-1.0, 1.0 - span), 1.0]
+                out.append(designs.Factor(f.name, float(whole.to_actual(wide[0])), float(whole.to_actual(wide[1])),
+                                          f.log, f.unit))
             return out
 
         hull_edge = {f.name: (float(f.to_coded(hull[f.name][0])), float(f.to_coded(hull[f.name][1]))) for f in box}
@@ -374,7 +374,8 @@ class Calibration(CalibrationMethod):
                          + ", ".join(f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in a["bracket"].items()))
         if summary.rsm is not None:
             r = summary.rsm
-            for step in r.get("rounds", []) if len(r.get("rounds", [])) > 1 else []:  # one round: as before
+            rounds = r.get("rounds", [])
+            for step in rounds if len(rounds) > 1 else []:  # one round: the summary as it always was
                 lines.append(f"  rsm round {step['round']}: box " + ", ".join(
                     f"{n} {lo:.4g}..{hi:.4g}" for n, (lo, hi) in step["box"].items()) + f"; {step['next']}")
             lines.append(f"  rsm: target {'met' if r['met'] else 'NOT met'} on {r['solutions']} distinct "
