@@ -177,6 +177,31 @@ def test_of_two_refits_within_noise_the_one_that_leaves_the_trend_of_the_means_i
     assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
 
 
+def test_of_tied_refits_that_all_leave_the_trend_the_one_whose_probes_move_it_the_seen_way_is_the_answer(tmp_path):
+    # the large heap 8 deg too flat, the small 4: a trend of -4 deg across the cylinder size. Both refits fit
+    # the level within noise of each other and both leave the trend (-2.7 and +3.4 deg, se 0.75), so neither
+    # the chi2 nor the trend after the refits tells them apart; the probes do: rolling resistance steepens
+    # the large heap more (its trend per unit magnitude +3.2 deg, 6 sd of the slope), cohesion both alike
+    # (0 sd). Cohesion ranks first by AIC; rolling resistance is the answer, cohesion set apart
+    probes = {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]], "rolling_resistance": [[1.0, 2.0], [2.5, 4.5], [4.0, 7.0]]}
+    refits = {"cohesion": (0.8, [1.2, -1.2]), "rolling_resistance": (0.8, [-1.5, 1.5])}
+    d = _case(tmp_path / "a", [-4.0, -8.0], refits, probes)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    assert rows["cohesion"]["aic"] < rows["rolling_resistance"]["aic"]
+    assert not rows["cohesion"]["reproduces_trends"] and not rows["rolling_resistance"]["reproduces_trends"]
+    sd = math.hypot(math.hypot(0.5, 0.5) * math.sqrt(2 / 3), 0.1 * math.sqrt(2)) / math.sqrt(1 / 16 + 1 / 4 + 1)
+    slope = (0.25 * 1.0 + 0.5 * 2.0 + 1.0 * 3.0) / (1 / 16 + 1 / 4 + 1)
+    assert rows["rolling_resistance"]["signature_z"] == pytest.approx(slope / sd)
+    assert rows["cohesion"]["signature_z"] == pytest.approx(0.0)
+    assert d["verdict_kind"] == "missing" and "Most likely missing: rolling_resistance" in d["verdict"], d["verdict"]
+    assert d["set_apart_by_trend"] == ["cohesion"] and "do not move the trend" in d["verdict"]
+    assert [c["effect"] for c in d["candidates"]][0] == "rolling_resistance"
+    # probes that move the trend alike: nothing sets them apart, and they stay a tie
+    same = {e: probes["rolling_resistance"] for e in probes}
+    d = _case(tmp_path / "b", [-4.0, -8.0], refits, same)
+    assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
+
+
 def test_a_refit_just_past_the_trend_bar_is_not_set_apart_when_its_trend_is_the_others_within_seed_noise(tmp_path):
     # both refits are measured against the same laboratory means, so their trends differ by the model's
     # seed scatter alone: rolling resistance's refit leaves the trend (+2.5 deg against a standard error of

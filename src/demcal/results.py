@@ -124,6 +124,9 @@ class CandidateTrend(Record):
     after_refit_sd: float | None = optional_field()  # its standard error (the means' at both ends)
     left_after_refit: bool | None = optional_field()  # beyond 2 of them: the refit leaves the trend
     after_refit_seed_sd: float | None = optional_field()  # the model's seeds' part of it alone
+    # per parameter of the effect: how far its probes move this trend the way the measurements go, in sd
+    # (a seen trend only; verdict._toward)
+    toward_z: list[float] | None = optional_field()
 
 
 @dataclass(frozen=True, repr=False)
@@ -178,6 +181,10 @@ class Candidate(Hypothesis):
     # when it leaves the trends and another tied refit does not: do the two refits' trends differ beyond
     # their seeds' scatter (chi2, bar, differ, against)? Only then is it set apart
     trend_difference: dict | None = optional_field()
+    # the direction of its signature over the seen trends, best parameter (verdict.signature_z; None: no trend
+    # seen), and, when tied refits all leave the trends, why its signature set it apart from the answer's
+    signature_z: float | None = optional_field()
+    signature_difference: dict | None = optional_field()
     # past every bar of "beyond noise" but the seed noise's: run again on more seeds when no candidate leads
     undecided: bool | None = optional_field()  # absent from older results
     frees: list[str] | None = optional_field()  # parameters the baseline holds at a bound, inside after its refit

@@ -46,7 +46,7 @@ def cmd_compare(args) -> int:
 
 def cmd_diagnose(args) -> int:
     from ..api import load
-    from ..diagnosis.output import trend_difference_text
+    from ..diagnosis.output import signature_text, trend_difference_text
     face = load(args.study)
     study = face.definition()
     candidates = [c.strip() for c in args.candidates.split(",")] if args.candidates else None
@@ -74,7 +74,8 @@ def cmd_diagnose(args) -> int:
                      + (" (beyond 2 se)" if t.left_after_refit else "") if t.after_refit is not None else ""))
         if c.trend_bar is not None:
             print(f"       trends after its refit: chi2 {c.trend_chi2_after:.3g} (95 % bar {c.trend_bar:.3g}): "
-                  + ("reproduced" if c.reproduces_trends else "left") + trend_difference_text(c.trend_difference))
+                  + ("reproduced" if c.reproduces_trends else "left") + trend_difference_text(c.trend_difference)
+                  + signature_text(c.signature_z))
     for p in d.indistinguishable:
         print(f"  {p.effects[0]} and {p.effects[1]} cannot be told apart with these tests (AIC gap "
               f"{p.aic_gap:.3g}, chi2 gap {p.chi2_gap:.3g}); would separate them: "

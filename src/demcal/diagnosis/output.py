@@ -22,6 +22,14 @@ def trend_difference_text(d: dict | None) -> str:
             f"scatter): {'set apart' if d['differ'] else 'not set apart'}")
 
 
+def signature_text(z: float | None) -> str:
+    """The direction of a candidate's signature over the seen trends (verdict.signature_z), as the printout
+    and the Markdown show it; nothing when no trend was seen."""
+    if z is None:
+        return ""
+    return f"; its probes move the seen trends the measurements' way by {z:+.2g} sd"
+
+
 def diagnosis_markdown(d: dict) -> str:
     b = d["baseline"]
     lines = [f"# Diagnosis: {d['study']} (effects: {', '.join(d['effects']) or 'none'})", "",
@@ -53,7 +61,7 @@ def diagnosis_markdown(d: dict) -> str:
             if c.get("trend_bar") is not None:
                 lines.append(f"- {c['effect']}: trends after its refit chi2 {c['trend_chi2_after']:.3g} (95 % bar "
                              f"{c['trend_bar']:.3g}): {'reproduced' if c['reproduces_trends'] else 'left'}"
-                             + trend_difference_text(c.get("trend_difference")))
+                             + trend_difference_text(c.get("trend_difference")) + signature_text(c.get("signature_z")))
     s = d.get("scatter")
     if s and s["elements"]:
         lines += ["", "## Scatter of the replicates (laboratory's over the model's seeds, one-sided; not judged)", "",

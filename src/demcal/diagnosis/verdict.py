@@ -33,6 +33,13 @@ TREND_QUANTILE = 0.95
 # coded units (1 % of a calibration range): a calibrated parameter closer to a bound of its range than this is
 # held there by the range, and may stand in for physics the model lacks
 BOUND_MARGIN = 0.02
+# the direction of a candidate's signature: the trend its probes produce, per unit of magnitude (a slope
+# through the off point over every probed magnitude, one parameter at a time), in sd of that slope;
+# beyond SIGNATURE_Z it moves the trends the way the measurements go
+SIGNATURE_Z = 2.0
+# a numerical resolution for a probe's trend, as a fraction of the measurement's std: a deterministic test's
+# seeds agree, and a zero seed scatter must not make every slope infinitely significant
+SIGNATURE_RESOLUTION = 0.1
 
 
 def leads(candidate: dict) -> bool:
@@ -97,6 +104,8 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
                "from": g["values"][0], "to": g["values"][-1], "seen": seen, "seen_sd": sd,
                "significant": bool(significant), "produced": produced, "produced_sd": produced_sd,
                "matches": not wrong_way}
+        if probe is not None and significant:
+            row["toward_z"] = _toward(probe, a, b, seen, items, sens, now)
         if best is not None and np.isfinite(best.z[[a, b]]).all():
             left = best.z * sens.sigma  # the residual in the unit at the refitted point (z = residual / sigma)
             seeds = best.seeds or now
@@ -107,6 +116,38 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
                         "left_after_refit": bool(abs(after) > TREND_Z * after_sd)})
         out.append(row)
     return out
+
+
+def _toward(probe, a: int, b: int, seen: float, items, sens, seeds: int) -> list[float]:
+    """Per parameter of the effect: how far its probes move the residual trend from element a to b towards
+    the measured one (against the seen residual trend), in sd. The probed trend at every magnitude, fitted
+    by one slope through the off point; its sd from the model's pooled seed scatter (a difference of two
+    means of `seeds` seeds each, common random numbers ignored, so conservative) and the numerical
+    resolution: a probe's own two-seed se has one degree of freedom and may be near zero by chance."""
+    m = probe.magnitudes[1:]
+    scatter = math.hypot(float(sens.sim_std[a]), float(sens.sim_std[b])) * math.sqrt(2.0 / max(seeds, 1))
+    resolution = SIGNATURE_RESOLUTION * math.hypot(items[a].measured_std, items[b].measured_std)
+    sd = math.hypot(scatter, resolution)
+    out = []
+    for k in range(probe.shift.shape[0]):
+        y = probe.shift[k, 1:, b] - probe.shift[k, 1:, a]
+        ok = np.isfinite(y)
+        if not ok.any() or sd <= 0:
+            out.append(0.0)
+            continue
+        slope = float(np.sum(m[ok] * y[ok]) / np.sum(m[ok] ** 2))
+        out.append(-math.copysign(1.0, seen) * slope / (sd / math.sqrt(float(np.sum(m[ok] ** 2)))))
+    return out
+
+
+def signature_z(trends: list[dict]) -> float | None:
+    """How far the candidate's probes move the significant trends seen across conditions the way the
+    measurements go: per parameter, the trends' `toward_z` combined (their sum over the square root of their
+    number), and the best parameter's (None: no trend seen beyond its standard error)."""
+    rows = [t["toward_z"] for t in trends if t.get("toward_z") is not None]
+    if not rows:
+        return None
+    return float(max(sum(z[k] for z in rows) / math.sqrt(len(rows)) for k in range(len(rows[0]))))
 
 
 def _reproduces(trends: list[dict]) -> dict:
@@ -186,7 +227,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
         "beyond_noise": beyond, "plausible": plausible, "within_noise_after": within_after,
         # past every bar of "beyond noise" but the seed noise's: more seeds decide it (diagnose.py's settle)
         "undecided": bool(not beyond and reduction > floor and seen.any() and matches),
-        "matches_trends": matches, "trends": trends,
+        "matches_trends": matches, "trends": trends, "signature_z": signature_z(trends),
         **_reproduces(trends),
         "reveals_measured": [names[i] for i in range(len(names)) if seen[i]],
         "not_run_on": sorted(moot_tests(study, h.name)),
@@ -303,17 +344,46 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     best = leaders[0]
     group = [best] + [o for o in ranked if o is not best and o["matches_trends"] and o["plausible"] and _close(best, o)]
     keep = [c for c in group if c["reproduces_trends"]]
-    if not keep or len(keep) == len(group):
-        return best, group[1:], []
     apart = []
-    for c in group:
-        if not c["reproduces_trends"]:
-            c["trend_difference"] = trends_differ(c, keep[0])
-            if c["trend_difference"]["differ"]:
-                apart.append(c)
+    if keep and len(keep) < len(group):
+        for c in group:
+            if not c["reproduces_trends"]:
+                c["trend_difference"] = trends_differ(c, keep[0])
+                if c["trend_difference"]["differ"]:
+                    apart.append(c)
     rest = [c for c in group if c not in apart]
     best = rest[0]
-    return best, [o for o in rest[1:] if _close(best, o)], apart
+    rest = [best] + [o for o in rest[1:] if _close(best, o)]
+    if len(rest) > 1 and not any(c["reproduces_trends"] for c in rest):
+        best, rest, by_signature = _by_signature(rest)
+        apart += by_signature
+    return best, rest[1:], apart
+
+
+def _by_signature(group: list[dict]) -> tuple[dict, list[dict], list[dict]]:
+    """Tied refits that all leave the trends across conditions: the fit cannot tell them apart, the
+    direction of each effect's signature can. The candidate whose probes move the seen trends the way the
+    measurements go (signature_z beyond SIGNATURE_Z) leads when it can be the answer (`leads`); a tied one
+    whose probes do not (below SIGNATURE_Z) and fall short of it by more than 2 sd of the difference of
+    two such z (2 sqrt 2) is set apart: it reproduces the level but not the trend (its row records
+    signature_difference)."""
+    known = [c for c in group if c.get("signature_z") is not None]
+    if len(known) < 2:
+        return group[0], group, []
+    top = max(known, key=lambda c: c["signature_z"])
+    if top["signature_z"] < SIGNATURE_Z or not leads(top):
+        return group[0], group, []
+    apart = []
+    for c in known:
+        gap = top["signature_z"] - c["signature_z"]
+        if c is not top and c["signature_z"] < SIGNATURE_Z and gap > 2.0 * math.sqrt(2.0):
+            c["signature_difference"] = {"signature_z": c["signature_z"], "against": top["effect"],
+                                         "against_signature_z": top["signature_z"], "bar": SIGNATURE_Z}
+            apart.append(c)
+    if not apart:
+        return group[0], group, []
+    rest = [top] + [c for c in group if c is not top and c not in apart]
+    return top, rest, apart
 
 
 def _ties(study: Study, best: dict, tied: list[dict], items) -> list[dict]:
@@ -339,6 +409,20 @@ def _trends_after(c: dict) -> str:
                       f"{t['unit']} as {t['condition']} goes {t['from']:g} -> {t['to']:g}"
                       for t in c["trends"] if "after_refit" in t)
             + f"; chi2 of the trends {c['trend_chi2_after']:.3g}, {TREND_QUANTILE:.0%} bar {c['trend_bar']:.3g}")
+
+
+def _apart_text(c: dict, best: dict) -> str:
+    """Why a candidate within noise of the answer by chi2 is not the answer."""
+    head = f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
+    if "signature_difference" in c:
+        d = c["signature_difference"]
+        return (head + f"its probes do not move the trend across conditions the way the measurements go "
+                f"(signature z {d['signature_z']:+.2g}, where {best['effect']}'s are {d['against_signature_z']:+.2g}, "
+                f"bar {d['bar']:g}; real runs over its probed magnitudes): it reproduces the level, not the trend.")
+    return (head + f"leaves the trend across conditions: {_trends_after(c)} (real runs, standard errors of the "
+            f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}; the two refits' trends "
+            f"differ beyond their seeds' scatter (chi2 {c['trend_difference']['chi2']:.3g}, bar "
+            f"{c['trend_difference']['bar']:.3g}).")
 
 
 def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: list[dict], set_apart: list[dict],
@@ -370,11 +454,7 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
     text = (f"Most likely missing: {best['effect']} (explains {best['fraction_explained']:.0%} of the misfit; "
             f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
             f"{baseline['chi2_best']:.3g} without it)")
-    apart = "".join(f" {c['effect']} fits within noise of it by chi2 (chi2 {c['chi2_after']:.3g} after its refit) but "
-                    f"leaves the trend across conditions: {_trends_after(c)} (real runs, standard errors of the "
-                    f"means), where {best['effect']} leaves {best['trend_chi2_after']:.3g}; the two refits' trends "
-                    f"differ beyond their seeds' scatter (chi2 {c['trend_difference']['chi2']:.3g}, bar "
-                    f"{c['trend_difference']['bar']:.3g})." for c in set_apart)
+    apart = "".join(_apart_text(c, best) for c in set_apart)
     if ties:
         other = [e for t in ties for e in t["effects"] if e != best["effect"]]
         text = (f"Cannot be told apart with these tests: {best['effect']} (first) and {', '.join(other)} (refit "
