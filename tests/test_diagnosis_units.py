@@ -200,6 +200,16 @@ def test_of_tied_refits_that_all_leave_the_trend_the_one_whose_probes_move_it_th
     same = {e: probes["rolling_resistance"] for e in probes}
     d = _case(tmp_path / "b", [-4.0, -8.0], refits, same)
     assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
+    # cohesion's refit reproduces the trend (+0.6 deg after it, rolling resistance's +2.5, se 1.0): its probes'
+    # direction (0 sd against 3.2) does not set it apart, the two kinds of evidence disagree; and the trends
+    # after the refits do not differ beyond the seeds' scatter (sd 1.15): a tie
+    d = _case(tmp_path / "c", [-4.0, -8.0], {"cohesion": (0.8, [-0.2, 0.2]), "rolling_resistance": (0.8, [-0.9, 0.9])},
+              probes, sim_std=1.0)
+    rows = {c["effect"]: c for c in d["candidates"]}
+    assert rows["cohesion"]["reproduces_trends"] and not rows["rolling_resistance"]["reproduces_trends"]
+    assert not rows["rolling_resistance"]["trend_difference"]["differ"]
+    assert rows["rolling_resistance"]["signature_z"] > max(2.0, 2 * math.sqrt(2)) and rows["cohesion"]["signature_z"] == 0
+    assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
 
 
 def test_a_refit_just_past_the_trend_bar_is_not_set_apart_when_its_trend_is_the_others_within_seed_noise(tmp_path):

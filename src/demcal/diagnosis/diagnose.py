@@ -23,8 +23,8 @@ Every number a verdict rests on is measured with real solver runs:
    the level but pushes the trend the wrong way is not the answer; of two within noise by chi2, one
    whose refit leaves a trend the other's does not is set apart, when the two refits' trends differ
    beyond the model's seed scatter (both are measured against the same laboratory means); of refits
-   within noise that all leave the trends, one whose probes move them the way the measurements go leads,
-   and one whose probes do not is set apart (verdict.signature_z).
+   still tied, one whose probes move the trends the way the measurements go leads, and one whose probes
+   do not and whose refit leaves them is set apart (verdict.signature_z).
 4. Verdict (candidates ranked by AIC), one of: "missing" (one candidate lowers chi2 beyond noise,
    matches the trends, and no other comes close), "indistinguishable" (another that matches the trends
    and improves the fit plausibly, by AIC and chi2_95 of its parameters, lies within noise of it by AIC,

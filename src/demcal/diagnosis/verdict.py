@@ -354,19 +354,20 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     rest = [c for c in group if c not in apart]
     best = rest[0]
     rest = [best] + [o for o in rest[1:] if _close(best, o)]
-    if len(rest) > 1 and not any(c["reproduces_trends"] for c in rest):
+    if len(rest) > 1:
         best, rest, by_signature = _by_signature(rest)
         apart += by_signature
     return best, rest[1:], apart
 
 
 def _by_signature(group: list[dict]) -> tuple[dict, list[dict], list[dict]]:
-    """Tied refits that all leave the trends across conditions: the fit cannot tell them apart, the
-    direction of each effect's signature can. The candidate whose probes move the seen trends the way the
+    """Refits still tied after their trends were compared: the fit cannot tell them apart, the direction
+    of each effect's signature can. The candidate whose probes move the seen trends the way the
     measurements go (signature_z beyond SIGNATURE_Z) leads when it can be the answer (`leads`); a tied one
-    whose probes do not (below SIGNATURE_Z) and fall short of it by more than 2 sd of the difference of
-    two such z (2 sqrt 2) is set apart: it reproduces the level but not the trend (its row records
-    signature_difference)."""
+    whose refit leaves the trends, whose probes do not move them (below SIGNATURE_Z) and fall short of the
+    leader's by more than 2 sd of the difference of two such z (2 sqrt 2), is set apart: it reproduces the
+    level but not the trend (its row records signature_difference). A refit that reproduces the trends
+    is not set apart by its probes' direction: the two kinds of evidence would disagree."""
     known = [c for c in group if c.get("signature_z") is not None]
     if len(known) < 2:
         return group[0], group, []
@@ -376,7 +377,8 @@ def _by_signature(group: list[dict]) -> tuple[dict, list[dict], list[dict]]:
     apart = []
     for c in known:
         gap = top["signature_z"] - c["signature_z"]
-        if c is not top and c["signature_z"] < SIGNATURE_Z and gap > 2.0 * math.sqrt(2.0):
+        if (c is not top and not c["reproduces_trends"] and c["signature_z"] < SIGNATURE_Z
+                and gap > 2.0 * math.sqrt(2.0)):
             c["signature_difference"] = {"signature_z": c["signature_z"], "against": top["effect"],
                                          "against_signature_z": top["signature_z"], "bar": SIGNATURE_Z}
             apart.append(c)
