@@ -182,7 +182,7 @@ class Candidate(Hypothesis):
     # their seeds' scatter (chi2, bar, differ, against)? Only then is it set apart
     trend_difference: dict | None = optional_field()
     # the direction of its signature over the seen trends, best parameter (verdict.signature_z; None: no trend
-    # seen), and, when tied refits all leave the trends, why its signature set it apart from the answer's
+    # seen), and, when it was still tied after the trends were compared, why its signature set it apart
     signature_z: float | None = optional_field()
     signature_difference: dict | None = optional_field()
     # past every bar of "beyond noise" but the seed noise's: run again on more seeds when no candidate leads

@@ -251,7 +251,7 @@ class Calibration(CalibrationMethod):
                 x, d = coded[f.name], (ahead or {}).get(f.name)
                 reach = sorted((x - d, x + 3 * d)) if d else (x - half, x + half)
                 whole = designs.Factor(f.name, *hull[f.name], f.log)  # the hull coded to [-1, 1], log or not
-                wide = [float(whole.to_coded(f.to_actual(x))) for x in reach]
+                wide = [float(whole.to_coded(f.to_actual(end))) for end in reach]
                 if floor and wide[1] - wide[0] < 2 * MIN_HALF_WIDTH:
                     middle = (wide[0] + wide[1]) / 2
                     wide = [middle - MIN_HALF_WIDTH, middle + MIN_HALF_WIDTH]

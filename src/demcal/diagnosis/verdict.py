@@ -111,11 +111,16 @@ def _trend_signatures(groups: list[dict], items, sens, probe, magnitude: np.ndar
             seeds = best.seeds or now
             after, after_sd = float(left[b] - left[a]), math.hypot(se(a, seeds), se(b, seeds))
             # the model's part alone: two refits' trends differ by their seeds' scatter, not the laboratory's
-            seed_sd = math.hypot(float(sens.sim_std[a]), float(sens.sim_std[b])) / math.sqrt(max(seeds, 1))
+            seed_sd = _trend_seed_sd(sens, a, b, seeds)
             row.update({"after_refit": after, "after_refit_sd": after_sd, "after_refit_seed_sd": seed_sd,
                         "left_after_refit": bool(abs(after) > TREND_Z * after_sd)})
         out.append(row)
     return out
+
+
+def _trend_seed_sd(sens, a: int, b: int, seeds: int) -> float:
+    """The model's seed scatter of one trend from element a to b, each end a mean of `seeds` seeds."""
+    return math.hypot(float(sens.sim_std[a]), float(sens.sim_std[b])) / math.sqrt(max(seeds, 1))
 
 
 def _toward(probe, a: int, b: int, seen: float, items, sens, seeds: int) -> list[float]:
@@ -125,9 +130,9 @@ def _toward(probe, a: int, b: int, seen: float, items, sens, seeds: int) -> list
     means of `seeds` seeds each, common random numbers ignored, so conservative) and the numerical
     resolution: a probe's own two-seed se has one degree of freedom and may be near zero by chance."""
     m = probe.magnitudes[1:]
-    scatter = math.hypot(float(sens.sim_std[a]), float(sens.sim_std[b])) * math.sqrt(2.0 / max(seeds, 1))
-    resolution = SIGNATURE_RESOLUTION * math.hypot(items[a].measured_std, items[b].measured_std)
-    sd = math.hypot(scatter, resolution)
+    # a probe's trend is a difference of two points' trends: sqrt(2) times one trend's seed scatter
+    scatter = math.sqrt(2.0) * _trend_seed_sd(sens, a, b, seeds)
+    sd = math.hypot(scatter, SIGNATURE_RESOLUTION * math.hypot(items[a].measured_std, items[b].measured_std))
     out = []
     for k in range(probe.shift.shape[0]):
         y = probe.shift[k, 1:, b] - probe.shift[k, 1:, a]
@@ -135,8 +140,9 @@ def _toward(probe, a: int, b: int, seen: float, items, sens, seeds: int) -> list
         if not ok.any() or sd <= 0:
             out.append(0.0)
             continue
-        slope = float(np.sum(m[ok] * y[ok]) / np.sum(m[ok] ** 2))
-        out.append(-math.copysign(1.0, seen) * slope / (sd / math.sqrt(float(np.sum(m[ok] ** 2)))))
+        weight = float(np.sum(m[ok] ** 2))
+        slope = float(np.sum(m[ok] * y[ok])) / weight
+        out.append(-math.copysign(1.0, seen) * slope * math.sqrt(weight) / sd)
     return out
 
 
