@@ -281,6 +281,7 @@ def test_a_misfit_spread_over_every_element_within_3_sd_is_nothing_missing_with_
 def test_a_misfit_no_candidate_explains_is_outside_the_registry(tmp_path):
     d = _case(tmp_path, [-6.0, 6.0], {"cohesion": (1.0, [-5.2, 5.4])}, {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
     assert not d["within_noise"] and d["verdict_kind"] == "outside", d["verdict"]
+    assert "refit's own seeds" not in d["verdict"]  # no refit fitted, on any seeds
 
 
 def test_a_calibration_its_own_refit_improves_is_not_converged(tmp_path):
@@ -359,8 +360,13 @@ def test_a_candidate_is_judged_by_its_best_point_run_again_not_by_its_luckiest_r
     assert cohesion_point[1]["cohesion_energy_density_J_m3"] > 0  # at the magnitude its refit found
     assert hyps[1].best.confirmed and hyps[1].best.seeds == 4 and hyps[0].best.confirmed
     d = analyse(study, sens, cal, hyps, items)
-    assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] != "missing", d["verdict"]
+    assert not d["candidates"][0]["beyond_noise"] and d["verdict_kind"] == "outside", d["verdict"]
     assert d["candidates"][0]["rounds"][-1]["confirmation"] is True
+    # the verdict says which candidate fitted on its refit's seeds only, and how to test it
+    c = d["candidates"][0]
+    assert (f"cohesion (chi2 {c['rounds'][0]['chi2']:.3g} on its refit's seeds, {c['chi2_after']:.3g} on fresh "
+            "seeds)") in d["verdict"], d["verdict"]
+    assert "`demcal add-effect STUDY cohesion`" in d["verdict"]
     # the confirmation's seed noise is that of a mean over its 4 seeds, not over the refit's 2
     from demcal.evaluation.scatter import chi2_noise_sd, seed_noise
     z = hyps[1].best.z

@@ -458,7 +458,8 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
                                + trend_note + note)
         return "outside", ("No candidate reduces the error beyond noise, although the misfit exceeds it"
                            + (f" ({', '.join(failing)})" if failing else "") + ": check the measurements and the "
-                           "tests' conditions, or the misfit needs an effect outside the registry." + trend_note + note)
+                           "tests' conditions, or the misfit needs an effect outside the registry."
+                           + _unconfirmed_note(ranked, baseline) + trend_note + note)
     text = (f"Most likely missing: {best['effect']} (explains {best['fraction_explained']:.0%} of the misfit; "
             f"weighted error after a real refit {best['error_after']:.2f}, chi2 {best['chi2_after']:.3g} against "
             f"{baseline['chi2_best']:.3g} without it)")
@@ -476,6 +477,29 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
         text += (f"; after its refit the residual still changes across conditions ({_trends_after(best)}), so "
                  "more is missing or the tests' conditions differ")
     return "missing", text + "." + apart + trend_note + note
+
+
+def _unconfirmed_note(ranked: list[dict], baseline: dict) -> str:
+    """Candidates whose refit fitted beyond noise on the refit's own seeds, where its point run again on
+    fresh seeds did not: the diagnosis's short refit could not settle them (a response that scatters
+    between seeds, a region its linear model did not reach), and a calibration with the effect on can."""
+    parts = []
+    for c in ranked:
+        on_refit_seeds = [r["chi2"] for r in c["rounds"]
+                          if not (r.get("confirmation") or r.get("continued") or r.get("at_refit_of"))]
+        again = [r["chi2"] for r in c["rounds"] if r.get("confirmation")]
+        if not on_refit_seeds or not again or c["beyond_noise"]:
+            continue
+        lowest = min(on_refit_seeds)
+        if baseline["chi2_best"] - lowest > c["noise_threshold"]:
+            parts.append(f"{c['effect']} (chi2 {lowest:.3g} on its refit's seeds, {again[0]:.3g} on fresh seeds"
+                         + (f", {c['chi2_after']:.3g} after continuing" if len(again) > 1 else "") + ")")
+    if not parts:
+        return ""
+    first, it = parts[0].split(" ", 1)[0], "it" if len(parts) == 1 else "them"
+    return (f" Fitted only on the refit's own seeds: {'; '.join(parts)}, against {baseline['chi2_best']:.3g} "
+            f"without: the short refit could not settle {it}. To test {it}, `demcal add-effect STUDY {first}` "
+            "and `demcal calibrate STUDY` (a full calibration with the effect on).")
 
 
 def tie_text(d: dict) -> str:
