@@ -133,11 +133,13 @@ def _toward(probe, a: int, b: int, seen: float, items, sens, seeds: int) -> list
     # a probe's trend is a difference of two points' trends: sqrt(2) times one trend's seed scatter
     scatter = math.sqrt(2.0) * _trend_seed_sd(sens, a, b, seeds)
     sd = math.hypot(scatter, SIGNATURE_RESOLUTION * math.hypot(items[a].measured_std, items[b].measured_std))
+    if sd <= 0:
+        return [0.0] * probe.shift.shape[0]
     out = []
     for k in range(probe.shift.shape[0]):
         y = probe.shift[k, 1:, b] - probe.shift[k, 1:, a]
         ok = np.isfinite(y)
-        if not ok.any() or sd <= 0:
+        if not ok.any():
             out.append(0.0)
             continue
         weight = float(np.sum(m[ok] ** 2))
@@ -483,7 +485,7 @@ def _unconfirmed_note(ranked: list[dict], baseline: dict) -> str:
     """Candidates whose refit fitted beyond noise on the refit's own seeds, where its point run again on
     fresh seeds did not: the diagnosis's short refit could not settle them (a response that scatters
     between seeds, a region its linear model did not reach), and a calibration with the effect on can."""
-    parts = []
+    effects, parts = [], []
     for c in ranked:
         on_refit_seeds = [r["chi2"] for r in c["rounds"]
                           if not (r.get("confirmation") or r.get("continued") or r.get("at_refit_of"))]
@@ -492,13 +494,14 @@ def _unconfirmed_note(ranked: list[dict], baseline: dict) -> str:
             continue
         lowest = min(on_refit_seeds)
         if baseline["chi2_best"] - lowest > c["noise_threshold"]:
+            effects.append(c["effect"])
             parts.append(f"{c['effect']} (chi2 {lowest:.3g} on its refit's seeds, {again[0]:.3g} on fresh seeds"
-                         + (f", {c['chi2_after']:.3g} after continuing" if len(again) > 1 else "") + ")")
+                         + (f", {again[-1]:.3g} after continuing" if len(again) > 1 else "") + ")")
     if not parts:
         return ""
-    first, it = parts[0].split(" ", 1)[0], "it" if len(parts) == 1 else "them"
+    it = "it" if len(parts) == 1 else "them"
     return (f" Fitted only on the refit's own seeds: {'; '.join(parts)}, against {baseline['chi2_best']:.3g} "
-            f"without: the short refit could not settle {it}. To test {it}, `demcal add-effect STUDY {first}` "
+            f"without: the short refit could not settle {it}. To test {it}, `demcal add-effect STUDY {effects[0]}` "
             "and `demcal calibrate STUDY` (a full calibration with the effect on).")
 
 
