@@ -646,6 +646,25 @@ def test_the_replicate_scatter_is_compared_with_the_seed_scatter_pooled_over_the
     assert d["chi2"] == pytest.approx(z**2) and not d["excess"]
 
 
+def test_a_diagnosis_pools_the_seed_scatter_of_the_calibration_not_of_earlier_refits(tmp_path):
+    # the store holds a calibration point on seeds 1-2 (angles 20, 21) and an earlier diagnosis's refit
+    # point on 2001-2002 (angles 20, 24): pooled below seed 2000 the scatter is the first point's alone,
+    # so a diagnosis run again judges by the sigma of its first run
+    from demcal.core.result import RunResult
+    from demcal.core.spec import run_key
+    from demcal.evaluation.scatter import pooled
+    study = load(write_study(tmp_path / "two-heaps", TWO_HEAPS))
+    items = elements(study)
+    for friction, seed, angle in [(0.5, 1, 20.0), (0.5, 2, 21.0), (0.6, 2001, 20.0), (0.6, 2002, 24.0)]:
+        spec = study.spec("heap", {"friction_pp": friction}, seed)
+        key = run_key({"deck": f"{friction} {seed}"}, "v")
+        study.store.prepare(key, spec, "v", {"deck": f"{friction} {seed}"})
+        study.store.save(RunResult(key=key, spec=spec, solver_version="v", responses={"angle_of_repose_deg": angle}))
+    here = {items[0].name: np.array([20.0, 21.0])}
+    assert pooled(study, items, here, below_seed=2000).std[0] == pytest.approx(math.sqrt(0.5))
+    assert pooled(study, items, here).std[0] == pytest.approx(math.sqrt((0.5 + 8.0) / 2))
+
+
 def test_a_gain_only_the_seed_noise_hides_is_settled_by_more_seeds(tmp_path):
     # a wide seed scatter (3 deg on 1 deg of measurement std): cohesion's refit lowers chi2 from 9.8 to
     # 0.1, past chi2_99(1) but not past 3 sd of the noise of the baseline's mean over three seeds, so it is

@@ -173,8 +173,12 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     calibrated = [calibrated_unknown(study, n, point[n], CALIBRATED_STEP)
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
-    sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities")
-    scatter = replicate_scatter(items, sens.sim_std, sens.sim_dof)  # the pool every sigma of the diagnosis uses
+    # the seed scatter every sigma of the diagnosis uses: pooled over the calibration's and the comparison's
+    # runs, never a diagnosis's own refits (seeds REFIT_SEED_BASE and up), so a diagnosis run again from the
+    # same calibration judges by the same sigma as the first, whatever earlier diagnoses left in the store
+    sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities",
+                            below_seed=REFIT_SEED_BASE)
+    scatter = replicate_scatter(items, sens.sim_std, sens.sim_dof)
     base_runs = evaluator.count.runs
     probes, probe_runs = _probes(evaluator, study, point, allowed, items, seeds)
     hypotheses = [Hypothesis("baseline", None)] + [Hypothesis(c, probes[c]) for c in allowed]

@@ -103,23 +103,31 @@ class Sensitivity:
         return t
 
 
-def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
-            items: list[Element], seeds: list[int], label: str) -> Sensitivity:
-    """Run the base point and one perturbed point per unknown (all at once) and difference them."""
-    tests = list(study.tests)
-    points = [(study, base, tests)] + [(study, {**base, u.name: u.actual(u.x0 + u.step)}, tests) for u in unknowns]
-    results = evaluator.run(points, seeds, label=label)
-    base_values = values_by_element(results[0], items)
-    n_e, n_u = len(items), len(unknowns)
-    jac, se = np.zeros((n_e, n_u)), np.zeros((n_e, n_u))
-    for j, u in enumerate(unknowns):
-        values = values_by_element(results[j + 1], items)
+def finite_differences(base_values: dict[str, np.ndarray], moved, unknowns: list[Unknown],
+                       items: list[Element]) -> tuple[np.ndarray, np.ndarray]:
+    """d mean / d x per element and unknown, and its standard error, from the base point's values per seed
+    and one run set per unknown moved by its step (`paired_change`: 0 where no seed gave both)."""
+    jac, se = np.zeros((len(items), len(unknowns))), np.zeros((len(items), len(unknowns)))
+    for j, (u, runs) in enumerate(zip(unknowns, moved)):
+        values = values_by_element(runs, items)
         for i, e in enumerate(items):
             change = paired_change(values[e.name], base_values[e.name])
             if change is not None:
                 jac[i, j], se[i, j] = change[0] / u.step, change[1] / abs(u.step)
+    return jac, se
+
+
+def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
+            items: list[Element], seeds: list[int], label: str, below_seed: int | None = None) -> Sensitivity:
+    """Run the base point and one perturbed point per unknown (all at once) and difference them. The seed
+    scatter is pooled over the store's runs (on seeds below `below_seed`, when given: scatter.pooled)."""
+    tests = list(study.tests)
+    points = [(study, base, tests)] + [(study, {**base, u.name: u.actual(u.x0 + u.step)}, tests) for u in unknowns]
+    results = evaluator.run(points, seeds, label=label)
+    base_values = values_by_element(results[0], items)
+    jac, se = finite_differences(base_values, results[1:], unknowns, items)
     mean = element_means(base_values, items)
-    scatter = pooled(study, items, base_values)  # every point of the store, these included
+    scatter = pooled(study, items, base_values, below_seed)  # every point of the store, these included
     sim_std = scatter.std
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
@@ -153,18 +161,19 @@ def _grown(u: Unknown) -> Unknown | None:
 
 
 def measure_resolved(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
-                     items: list[Element], seeds: list[int], label: str) -> Sensitivity:
+                     items: list[Element], seeds: list[int], label: str, below_seed: int | None = None) -> Sensitivity:
     """measure(), then again with twice the step for every unknown whose change no element resolves over
     the seed noise (`resolved`), until each is resolved or its step reaches MAX_STEP or the bounds. A step
     of a tenth of a range under a heap's scatter gives a sensitivity of either sign, and a calibration
     led by it walks the wrong way; the base point comes back from the store."""
-    sens = measure(evaluator, study, base, unknowns, items, seeds, label)
+    sens = measure(evaluator, study, base, unknowns, items, seeds, label, below_seed)
     while True:
         weak = {j: g for j in range(len(sens.unknowns)) if not resolved(sens, j)
                 and (g := _grown(sens.unknowns[j])) is not None}
         if not weak:
             return sens
-        again = measure(evaluator, study, base, list(weak.values()), items, seeds, f"{label} (larger steps)")
+        again = measure(evaluator, study, base, list(weak.values()), items, seeds, f"{label} (larger steps)",
+                        below_seed)
         jac, se, now = sens.jacobian.copy(), sens.jacobian_se.copy(), list(sens.unknowns)
         for k, (j, g) in enumerate(weak.items()):
             jac[:, j], se[:, j], now[j] = again.jacobian[:, k], again.jacobian_se[:, k], g
