@@ -791,6 +791,55 @@ def test_a_refit_whose_best_point_did_not_hold_continues_on_the_confirmations_se
     assert any(r.get("continued") for r in d["candidates"][0]["rounds"])
 
 
+class _RunsWith(_Runs):
+    """Stands in for the evaluator in one logic test: every heap's angle is `angle(magnitude of cohesion,
+    friction_pp)` (the same on every seed)."""
+
+    def __init__(self, angle):
+        super().__init__(None)
+        self.angle, self.labels = angle, []
+
+    def run(self, points, seeds, label=""):
+        from types import SimpleNamespace
+
+        from demcal.params import PARAMETERS
+        self.points += points
+        self.labels.append((label, list(seeds)))
+        high = PARAMETERS["cohesion_energy_density_J_m3"].default_range[1]
+        return [{t: [SimpleNamespace(ok=True, key=f"{t}{s}{len(self.points)}{k}", responses={
+            "angle_of_repose_deg": self.angle[t](values.get("cohesion_energy_density_J_m3", 0.0) / high,
+                                                 values["friction_pp"])}) for s in seeds] for t in tests}
+                for k, (_, values, tests) in enumerate(points)]
+
+
+def test_a_continued_refit_follows_the_sensitivities_measured_at_its_confirmed_point(tmp_path):
+    # with cohesion on, friction lowers the large heap (without it, friction raises both heaps): the
+    # calibrated point's sensitivities send the continued refit the wrong way (chi2 18.7 after it, from
+    # 18.7 at the confirmed point), those measured at the confirmed point, cohesion on, find the fit
+    from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, RECONFIRM_SEED_BASE, _confirm, continue_unheld
+    from demcal.params import PARAMETERS
+    args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[2.5, 0.5], [5.0, 1.0], [10.0, 2.0]]})
+    study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args)
+    m = {e.test: e.measured for e in items}
+    runs = _RunsWith({"heap": lambda a, x: m["heap"] - 6.0 + 10.0 * a + x,
+                      "heap_big": lambda a, x: m["heap_big"] - 6.0 + 2.0 * a + (1.0 - 12.0 * a) * x})
+    confirm = [CONFIRM_SEED_BASE + i for i in range(1, 5)]
+    _confirm(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm, items)
+    done, refit_runs = len(runs.points), hyps[1].runs
+    assert continue_unheld(runs, study, {"friction_pp": 0.0}, cal, sens, hyps, confirm,
+                           [RECONFIRM_SEED_BASE + i for i in range(1, 5)], items) == ["baseline", "cohesion"]
+    label, seeds = runs.labels[1]
+    assert label.startswith("diagnose: sensitivities at the confirmed points") and seeds == confirm
+    high = PARAMETERS["cohesion_energy_density_J_m3"].default_range[1]
+    moved = [v for _, v, _ in runs.points[done:done + 4] if v["friction_pp"] != 0.0]
+    assert [v.get("cohesion_energy_density_J_m3", 0.0) for v in moved] == [0.0, pytest.approx(0.8 * high)]
+    assert hyps[1].runs - refit_runs >= 2 * len(confirm)  # its perturbed heaps count in its refit's runs
+    best = hyps[1].best
+    assert best.confirmed and best.coded[0] < -0.1 and best.chi2 < 6.7, best
+    d = analyse(study, sens, cal, hyps, items)
+    assert d["verdict_kind"] == "missing" and d["candidates"][0]["chi2_after"] < 6.7, d["verdict"]
+
+
 def test_a_refit_whose_best_point_held_is_not_continued(tmp_path):
     from demcal.diagnosis.diagnose import CONFIRM_SEED_BASE, RECONFIRM_SEED_BASE, _confirm, continue_unheld
     args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})

@@ -55,7 +55,7 @@ from ..evaluation.evaluator import (Evaluator, calibrated_point, distinct_runs, 
                                     values_by_element)
 from ..evaluation.scatter import seed_noise
 from ..evaluation.seeds import comparison_seeds
-from ..evaluation.sensitivity import calibrated_unknown, measure_resolved
+from ..evaluation.sensitivity import calibrated_unknown, finite_differences, measure_resolved
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
 from ..params import PARAMETERS
@@ -380,7 +380,8 @@ def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float],
     than noise) continue on the confirmation's `seeds` from the confirmed point, for up to HOLD_ROUNDS rounds
     (after the first, only while `unfinished`), and the baseline with them (the same budget, so a candidate
     is not judged against a reference that was not refitted as hard). Each proposal comes from the surrogate
-    corrected at the points measured on those seeds alone (the refit's few seeds misled it). A continued
+    with the sensitivities measured at the confirmed point (`_relinearised`), corrected at the points
+    measured on those seeds alone (the refit's few seeds misled it). A continued
     refit's new best point is run again on `fresh` seeds; the verdict judges the confirmations. Returns the
     hypotheses continued."""
     n = len(seeds)
@@ -394,8 +395,9 @@ def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float],
     if not unheld:
         return []
     going = [hypotheses[0]] + [h for h in unheld if h is not hypotheses[0]]  # _confirm ran the baseline
-    r, jw, sigma, x0, lower, upper = _surrogate(sens, calibrated)
+    r, _, sigma, x0, lower, upper = _surrogate(sens, calibrated)
     measured, required = np.array([e.measured for e in items]), np.isfinite(r)
+    local = _relinearised(evaluator, study, point, calibrated, sens, going, seeds, items)
     for h in going:
         h.trust = TRUST_START  # a new local search: the refit's region had shrunk on noise
     for k in range(HOLD_ROUNDS):
@@ -403,6 +405,7 @@ def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float],
         for h in going:
             mine = _on_seeds(h, n)
             best = min(mine, key=lambda e: e.chi2)
+            jw = local[h.name]
             ev = propose(r, jw, sigma, x0, lower, upper, h.probe, correction(Hypothesis(h.name, h.probe, mine), r, jw,
                                                                              sigma, x0), best.coded, h.trust)
             if (k and not unfinished(best, ev, tau_again)) or any(
@@ -427,6 +430,37 @@ def continue_unheld(evaluator: Evaluator, study: Study, point: dict[str, float],
         _run_again(evaluator, study, point, calibrated, sens, pairs, fresh, items,
                    "diagnose: the continued refits' best points on seeds of their own")
     return [h.name for h in going]
+
+
+def _relinearised(evaluator: Evaluator, study: Study, point: dict[str, float], calibrated, sens, hypotheses, seeds,
+                  items) -> dict[str, np.ndarray]:
+    """Per hypothesis, the sensitivities its continued refit's surrogate uses (jw, as `_surrogate`'s),
+    measured at its confirmed point, with the effect on at the confirmed magnitude, on `seeds` (the
+    confirmation's: common random numbers with it, and its runs are the base point's). The calibrated
+    point's, measured without the effect, misjudge a calibrated parameter whose part the effect changes
+    (bond moments carry load the bonds' shear stiffness carried alone), and a refit led by them stalls
+    short of the fit; every continued hypothesis, the baseline too, gets its own: the same budget. Their
+    runs count in each refit's runs. The correction at the measured points (`correction`) keeps the
+    surrogate exact at the confirmed point, so near it the surrogate is the tangent measured there."""
+    units = {u.name: u for u in sens.unknowns}
+    plan = []
+    for h in hypotheses:
+        best = min(_on_seeds(h, len(seeds)), key=lambda e: e.chi2)
+        here = [replace(units[u.name], x0=float(c)) for u, c in zip(calibrated, best.coded)]
+        here = [v if v.lower <= v.x0 + v.step <= v.upper else replace(v, step=-v.step) for v in here]
+        base = _point_of(study, point, calibrated, h, best)
+        moved = [(base[0], {**base[1], v.name: v.actual(v.x0 + v.step)}, base[2]) for v in here]
+        plan.append((h, here, [base] + moved))
+    results = evaluator.run([p for *_, points in plan for p in points], seeds,
+                            label="diagnose: sensitivities at the confirmed points of the refits continued")
+    out, at = {}, 0
+    for h, here, points in plan:
+        got = results[at:at + len(points)]
+        at += len(points)
+        jac, _ = finite_differences(values_by_element(got[0], items), got[1:], here, items)
+        h.runs += distinct_runs(*got[1:])
+        out[h.name] = jac / sens.sigma[:, None]
+    return out
 
 
 def to_settle(result: dict) -> list[str]:

@@ -33,7 +33,8 @@ A best point whose confirmation is worse than the refit's measurement of it by m
 the two (`held`) was carried by the luck of its few seeds: a first crack that scatters between specimens
 fits on two and not on four. That refit, and the baseline's with the same budget, continues for up to
 HOLD_ROUNDS rounds on the confirmation's seeds from the confirmed point (`continue_unheld` in diagnose.py),
-and a new best point is confirmed again on seeds of its own.
+with J measured again there, the effect on (a calibrated parameter whose part the effect changes is
+misjudged by the calibrated point's J), and a new best point is confirmed again on seeds of its own.
 """
 from __future__ import annotations
 
