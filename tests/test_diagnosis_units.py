@@ -177,6 +177,26 @@ def test_of_two_refits_within_noise_the_one_that_leaves_the_trend_of_the_means_i
     assert d["verdict_kind"] == "indistinguishable" and not d["set_apart_by_trend"], d["verdict"]
 
 
+def test_a_refit_that_keeps_the_trend_sets_another_apart_only_when_it_lowers_chi2_beyond_noise_itself():
+    # bond moments lower chi2 beyond noise (AIC 26.0) and leave a trend of the peak force across beam heights;
+    # strength scatter keeps the trend and lies within the refits' seed noise of them (AIC 40.1), but its own
+    # gain over the baseline is noise: it is no answer, so it sets nothing apart, and the two stay a tie
+    from demcal.diagnosis.verdict import _leader
+
+    def row(effect, beyond, aic, sd, trend):
+        return {"effect": effect, "beyond_noise": beyond, "matches_trends": True, "plausible": True, "aic": aic,
+                "chi2_own_noise_sd": sd, "reproduces_trends": abs(trend) < 1.0, "signature_z": None,
+                "trends": [{"condition": "beam_height_mm", "observable": "peak_force_N", "after_refit": trend,
+                            "after_refit_seed_sd": 0.39}]}
+    moment, scatter = row("bond_moment", True, 26.0, 3.1, 2.23), row("bond_strength_scatter", False, 40.1, 3.6, 0.58)
+    best, tied, apart = _leader([moment, scatter])
+    assert best is moment and tied == [scatter] and apart == []
+    # the same strength scatter with a gain beyond noise of its own is the answer, and bond moments set apart
+    scatter["beyond_noise"] = True
+    best, tied, apart = _leader([moment, scatter])
+    assert best is scatter and tied == [] and apart == [moment]
+
+
 def test_of_tied_refits_that_all_leave_the_trend_the_one_whose_probes_move_it_the_seen_way_is_the_answer(tmp_path):
     # the large heap 8 deg too flat, the small 4: a trend of -4 deg across the cylinder size. Both refits fit
     # the level within noise of each other and both leave the trend (-2.7 and +3.4 deg, se 0.75), so neither

@@ -345,13 +345,15 @@ def _leader(ranked: list[dict]) -> tuple[dict | None, list[dict], list[dict]]:
     across conditions that the first refit reproducing them does not, by more than the seeds' scatter
     (`trends_differ`, recorded on its row as trend_difference), is set apart: the chi2 of the specimens'
     scatter cannot tell them apart, the trend of the means can (a cohesive powder steepens its small heap
-    more, rolling resistance its large one)."""
+    more, rolling resistance its large one). Only in favour of a refit that can be the answer itself
+    (`leads`): one that reproduces the trends without lowering chi2 beyond noise would otherwise be named
+    missing on a gain that is noise, and a trend left by the only gain beyond noise stays a tie."""
     leaders = [c for c in ranked if leads(c)]
     if not leaders:
         return None, [], []
     best = leaders[0]
     group = [best] + [o for o in ranked if o is not best and o["matches_trends"] and o["plausible"] and _close(best, o)]
-    keep = [c for c in group if c["reproduces_trends"]]
+    keep = [c for c in group if c["reproduces_trends"] and leads(c)]
     apart = []
     if keep and len(keep) < len(group):
         for c in group:
