@@ -758,9 +758,12 @@ class _RunsAt(_Runs):
         for k, (_, values, tests) in enumerate(points):
             a = values.get("cohesion_energy_density_J_m3", 0.0) / high
             out.append({t: [SimpleNamespace(ok=True, key=f"{t}{s}{len(self.points)}{k}",
-                                            responses={"angle_of_repose_deg": self.angle[t](a)}) for s in seeds]
+                                            responses={"angle_of_repose_deg": self.at(t, a, values)}) for s in seeds]
                         for t in tests})
         return out
+
+    def at(self, test, a, values):
+        return self.angle[test](a)
 
 
 def test_a_confirmation_worse_than_its_refit_beyond_noise_is_not_held():
@@ -811,25 +814,12 @@ def test_a_refit_whose_best_point_did_not_hold_continues_on_the_confirmations_se
     assert any(r.get("continued") for r in d["candidates"][0]["rounds"])
 
 
-class _RunsWith(_Runs):
+class _RunsWith(_RunsAt):
     """Stands in for the evaluator in one logic test: every heap's angle is `angle(magnitude of cohesion,
     friction_pp)` (the same on every seed)."""
 
-    def __init__(self, angle):
-        super().__init__(None)
-        self.angle, self.labels = angle, []
-
-    def run(self, points, seeds, label=""):
-        from types import SimpleNamespace
-
-        from demcal.params import PARAMETERS
-        self.points += points
-        self.labels.append((label, list(seeds)))
-        high = PARAMETERS["cohesion_energy_density_J_m3"].default_range[1]
-        return [{t: [SimpleNamespace(ok=True, key=f"{t}{s}{len(self.points)}{k}", responses={
-            "angle_of_repose_deg": self.angle[t](values.get("cohesion_energy_density_J_m3", 0.0) / high,
-                                                 values["friction_pp"])}) for s in seeds] for t in tests}
-                for k, (_, values, tests) in enumerate(points)]
+    def at(self, test, a, values):
+        return self.angle[test](a, values["friction_pp"])
 
 
 def test_a_continued_refit_follows_the_sensitivities_measured_at_its_confirmed_point(tmp_path):
