@@ -164,29 +164,3 @@ def test_a_fit_that_cannot_reach_tolerance_stops_when_the_linear_model_promises_
     miss_stop, miss_run = (statistics.median(m for m, _ in x) for x in (stopping, running))
     assert runs_stop <= 0.75 * runs_run, (runs_stop, runs_run)  # 104 against 156 runs when written
     assert miss_stop <= miss_run + 0.1, (miss_stop, miss_run)
-
-
-def test_a_calibration_run_again_after_comparisons_and_diagnoses_retraces_the_first(tmp_path):
-    # compare and diagnose leave runs of the calibrated model on seeds 1001... and 2001... in the store (here
-    # heaps 20 deg apart between two seeds): the iterations' pooled seed scatter leaves them out, so the
-    # calibration takes the steps it took from an empty store
-    from demcal.core.result import RunResult
-    from demcal.core.spec import run_key
-
-    def calibrate(folder, later_runs):
-        study = load(write_study(tmp_path / folder, STUDY))
-        for seed, angle in later_runs:
-            for test in ("heap_a", "heap_b"):
-                spec = study.spec(test, {"friction_pp": 0.5}, seed)
-                key = run_key({"deck": f"{test} {seed}"}, "v")
-                study.store.prepare(key, spec, "v", {"deck": f"{test} {seed}"})
-                study.store.save(RunResult(key=key, spec=spec, solver_version="v",
-                                           responses={"angle_of_repose_deg": angle}))
-        ls = LeastSquaresCalibration(study, quiet=True)
-        ls.evaluator = _Heaps(3)
-        summary = ls.run(until="iterate")
-        return ls.evaluator.points, summary["calibrated"]["friction_pp"]
-
-    first = calibrate("empty", [])
-    again = calibrate("after", [(1001, 15.0), (1002, 35.0), (2001, 12.0), (2002, 36.0)])
-    assert again == first

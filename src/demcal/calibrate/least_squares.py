@@ -40,14 +40,10 @@ from ..core.tables import write_json, write_table
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
 from ..evaluation.scatter import chi2_noise_sd, seed_noise
-from ..evaluation.seeds import COMPARE_SEED_BASE, comparison_seeds
+from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from ..study.methods import LEAST_SQUARES
 from .method import CalibrationMethod, CalibrationSummary, value_lines
-
-# the seed scatter of the iterations is pooled over calibration runs only (seeds below the comparisons'):
-# a calibration run again after compare or diagnose added points retraces the first from the store
-POOL_BELOW_SEED = COMPARE_SEED_BASE
 
 MIN_TRUST = 0.02
 # the smallest chi2 gain worth a trial: one unit of chi2, and what the seeds' noise alone would make the
@@ -115,8 +111,7 @@ class LeastSquaresCalibration(CalibrationMethod):
         history, stop = [], None
         unknowns = self._unknowns(values)
         names = [u.name for u in unknowns]
-        sens = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares",
-                                below_seed=POOL_BELOW_SEED)
+        sens = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds, "least squares")
         best = (values, sens.residual, sens.columns(names), float(np.nansum(sens.residual**2)), sens)
         self._record(history, 1, values, sens, best[3], True, trust, "measured")
         measurements, updates, updated, widened = 1, 0, False, False
@@ -139,8 +134,7 @@ class LeastSquaresCalibration(CalibrationMethod):
                 stop = "converged: the linearised step is below 0.001 coded units"
                 break
             proposal = {**values, **{u.name: u.actual(u.x0 + d) for u, d in zip(unknowns, fit.step)}}
-            trial = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares",
-                            below_seed=POOL_BELOW_SEED)
+            trial = measure(self.evaluator, self.study, proposal, [], self.items, seeds, "least squares")
             chi2 = float(np.nansum(trial.residual**2))
             best = self._on_scatter_of(best, trial)
             accepted = chi2 < best[3]
@@ -160,7 +154,7 @@ class LeastSquaresCalibration(CalibrationMethod):
             elif updated:  # an updated model misled: measure the sensitivities afresh at the best point
                 trust /= 2.0
                 fresh = measure_resolved(self.evaluator, self.study, values, unknowns, self.items, seeds,
-                                         "least squares", below_seed=POOL_BELOW_SEED)
+                                         "least squares")
                 best = (values, fresh.residual, fresh.columns(names), best[3], fresh)
                 measurements += 1
                 how = "rejected: sensitivities measured again at the best point"
@@ -202,7 +196,7 @@ class LeastSquaresCalibration(CalibrationMethod):
             return best, seeds, ""
         seeds = list(range(1, 2 * len(seeds) + 1))
         fresh = measure_resolved(self.evaluator, self.study, best[0], self._unknowns(best[0]), self.items, seeds,
-                                 "least squares: the best point on more seeds", below_seed=POOL_BELOW_SEED)
+                                 "least squares: the best point on more seeds")
         chi2 = float(np.nansum(fresh.residual**2))
         return ((best[0], fresh.residual, fresh.columns(names), chi2, fresh), seeds,
                 f"from here on seeds 1-{len(seeds)}, the best point measured again: chi2 {best[3]:.4g} -> {chi2:.4g}")
