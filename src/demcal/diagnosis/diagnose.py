@@ -173,8 +173,8 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
     calibrated = [calibrated_unknown(study, n, point[n], CALIBRATED_STEP)
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
-    # the seed scatter every sigma of the diagnosis uses: pooled over the calibration's and the comparison's
-    # runs, never a diagnosis's own refits (seeds REFIT_SEED_BASE and up), so a diagnosis run again from the
+    # the seed scatter every sigma of the diagnosis uses: pooled over the calibration's and the comparisons'
+    # runs (these sensitivities' among them), never a diagnosis's own refits (seeds REFIT_SEED_BASE and up), so a diagnosis run again from the
     # same calibration judges by the same sigma as the first, whatever earlier diagnoses left in the store
     sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities",
                             below_seed=REFIT_SEED_BASE)

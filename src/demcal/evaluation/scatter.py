@@ -41,8 +41,9 @@ def store_groups(study: Study, below_seed: int | None = None) -> dict[str, list[
     groups: dict[tuple, list[RunResult]] = {}
     for row in rows(study):
         r = row.result
-        if r is None or not r.ok or row.test not in wanted or _model_signature(r.spec) != wanted[row.test] or (
-                below_seed is not None and r.spec.seed >= below_seed):
+        if r is None or not r.ok or row.test not in wanted or _model_signature(r.spec) != wanted[row.test]:
+            continue
+        if below_seed is not None and r.spec.seed >= below_seed:
             continue
         groups.setdefault((row.test, r.spec.parameters), []).append(r)
     out: dict[str, list[list[RunResult]]] = {}

@@ -127,7 +127,7 @@ def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns
     base_values = values_by_element(results[0], items)
     jac, se = finite_differences(base_values, results[1:], unknowns, items)
     mean = element_means(base_values, items)
-    scatter = pooled(study, items, base_values, below_seed)  # every point of the store, these included
+    scatter = pooled(study, items, base_values, below_seed)  # the store's points (below_seed), these included
     sim_std = scatter.std
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
