@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import REPO, demcal, write_study
 
-from demcal.diagnosis.compare import _trends, element_row, weighted_error
+from demcal.diagnosis.compare import _trends, comparison_scatter, element_row, weighted_error
 from demcal.diagnosis.diagnose import candidate_effects
 from demcal.diagnosis.verdict import analyse, separating_geometries
 from demcal.diagnosis.probes import MAGNITUDES, Probe
@@ -683,6 +683,8 @@ def test_a_diagnosis_pools_the_seed_scatter_of_the_calibration_not_of_earlier_re
     here = {items[0].name: np.array([20.0, 21.0])}
     assert pooled(study, items, here, below_seed=2000).std[0] == pytest.approx(math.sqrt(0.5))
     assert pooled(study, items, here).std[0] == pytest.approx(math.sqrt((0.5 + 8.0) / 2))
+    # a comparison judges by the same sigma: compared again after a diagnosis, its z's stay
+    assert comparison_scatter(study, items, here).std[0] == pytest.approx(math.sqrt(0.5))
 
 
 def test_a_gain_only_the_seed_noise_hides_is_settled_by_more_seeds(tmp_path):

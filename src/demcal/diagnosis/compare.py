@@ -20,8 +20,8 @@ from ..core.tables import markdown
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator, calibrated_point, failures_of, values_by_element
 from ..evaluation.objectives import curve_rmse
-from ..evaluation.scatter import pooled
-from ..evaluation.seeds import comparison_seeds
+from ..evaluation.scatter import Scatter, pooled
+from ..evaluation.seeds import REFIT_SEED_BASE, comparison_seeds
 from ..study import CurveMeasurement, Study
 from .output import write_result
 
@@ -192,6 +192,12 @@ def _runs_at(evaluator: Evaluator, study: Study, point: dict[str, float], seeds:
     return runs
 
 
+def comparison_scatter(study: Study, items: list[Element], values: dict[str, np.ndarray]) -> Scatter:
+    """The seed scatter a comparison judges by: pooled over the model's runs on seeds below a diagnosis's
+    refits (as the diagnosis's own), so a comparison made again after a diagnosis gives the same z."""
+    return pooled(study, items, values, below_seed=REFIT_SEED_BASE)
+
+
 def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
              label: str = "compare") -> tuple[dict, dict]:
     """The comparison and the runs behind it (test -> runs in seed order)."""
@@ -200,7 +206,7 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
     seeds = comparison_seeds(max(2, replicates))
     runs = _runs_at(evaluator, study, point, seeds, label)
     values = values_by_element(runs, items)
-    spread = pooled(study, items, values)
+    spread = comparison_scatter(study, items, values)
     rows = [element_row(e, values[e.name], spread.std[i], int(spread.dof[i])) for i, e in enumerate(items)]
     result = {"study": study.name, "effects": list(study.model.effects), "parameters": point,
               "parameters_from": source,
@@ -213,7 +219,7 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
     result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
                        if assumed else [])
     result["notes"].append(f"simulated_std: the seed scatter pooled over the store's points of each test at a "
-                           f"similar level ({int(spread.points.min(initial=0))}-{int(spread.points.max(initial=0))} "
+                           f"similar level, on the calibration's and the comparisons' seeds ({int(spread.points.min(initial=0))}-{int(spread.points.max(initial=0))} "
                            f"points, {int(spread.dof.min(initial=0))}-{int(spread.dof.max(initial=0))} degrees of "
                            "freedom); this point's own seeds alone: simulated_std_here")
     if write:

@@ -54,7 +54,7 @@ from ..evaluation.elements import elements
 from ..evaluation.evaluator import (Evaluator, calibrated_point, distinct_runs, element_means, failures_of,
                                     values_by_element)
 from ..evaluation.scatter import seed_noise
-from ..evaluation.seeds import comparison_seeds
+from ..evaluation.seeds import REFIT_SEED_BASE, comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, finite_differences, measure_resolved
 from ..geometries import GEOMETRIES
 from ..model import EFFECTS
@@ -69,7 +69,6 @@ from .spread import replicate_scatter
 from .verdict import analyse, leads, tie_text
 
 CALIBRATED_STEP = 0.2  # coded units: 10 % of the calibration range
-REFIT_SEED_BASE = 2000  # refit evaluations: seeds 2001, 2002, ...: fresh for every hypothesis alike
 CONFIRM_SEED_BASE = 3000  # confirmations of the best points: seeds 3001, 3002, ...
 RECONFIRM_SEED_BASE = 4000  # confirmations of the best points of refits continued on the confirmation's seeds
 MAX_CONFIRMED = 3  # candidates confirmed besides the baseline (those of the lowest refit chi2)
@@ -174,8 +173,8 @@ def diagnose(study: Study, replicates: int = 3, workers: int | None = None, quie
                   for n, s in study.parameters.items() if s.calibrated]
     seeds = comparison_seeds(max(2, replicates))
     # the seed scatter every sigma of the diagnosis uses: pooled over the calibration's and the comparisons'
-    # runs (these sensitivities' among them), never a diagnosis's own refits (seeds REFIT_SEED_BASE and up), so a diagnosis run again from the
-    # same calibration judges by the same sigma as the first, whatever earlier diagnoses left in the store
+    # runs (these sensitivities' among them), never a diagnosis's own refits (seeds REFIT_SEED_BASE and up),
+    # so a diagnosis run again from the same calibration judges by the same sigma as the first
     sens = measure_resolved(evaluator, study, point, calibrated, items, seeds, "diagnose: sensitivities",
                             below_seed=REFIT_SEED_BASE)
     scatter = replicate_scatter(items, sens.sim_std, sens.sim_dof)
