@@ -218,10 +218,12 @@ def _compare(study: Study, replicates: int, evaluator: Evaluator, write: bool,
     assumed = sorted({r["element"].split("[")[0] for r in rows if r["std_assumed"]})
     result["notes"] = ([f"{', '.join(assumed)}: no std given for the curve, 5 % of its peak assumed"]
                        if assumed else [])
+    points, dof = spread.points, spread.dof
     result["notes"].append(f"simulated_std: the seed scatter pooled over the store's points of each test at a "
-                           f"similar level, on the calibration's and the comparisons' seeds ({int(spread.points.min(initial=0))}-{int(spread.points.max(initial=0))} "
-                           f"points, {int(spread.dof.min(initial=0))}-{int(spread.dof.max(initial=0))} degrees of "
-                           "freedom); this point's own seeds alone: simulated_std_here")
+                           f"similar level, on the calibration's and the comparisons' seeds "
+                           f"({int(points.min(initial=0))}-{int(points.max(initial=0))} points, "
+                           f"{int(dof.min(initial=0))}-{int(dof.max(initial=0))} degrees of freedom); "
+                           "this point's own seeds alone: simulated_std_here")
     if write:
         write_result(study, "compare", result, compare_markdown(result))
     return result, runs

@@ -445,8 +445,7 @@ def _relinearised(evaluator: Evaluator, study: Study, point: dict[str, float], c
     plan = []
     for h in hypotheses:
         best = min(_on_seeds(h, len(seeds)), key=lambda e: e.chi2)
-        here = [replace(units[u.name], x0=float(c)) for u, c in zip(calibrated, best.coded)]
-        here = [v if v.lower <= v.x0 + v.step <= v.upper else replace(v, step=-v.step) for v in here]
+        here = [units[u.name].at(float(c)) for u, c in zip(calibrated, best.coded)]
         base = _point_of(study, point, calibrated, h, best)
         moved = [(base[0], {**base[1], v.name: v.actual(v.x0 + v.step)}, base[2]) for v in here]
         plan.append((h, here, [base] + moved))

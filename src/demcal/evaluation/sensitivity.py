@@ -45,13 +45,16 @@ class Unknown:
             return float(self.factor.to_actual(x))
         return self.off + x * (self.high - self.off)
 
+    def at(self, x0: float) -> Unknown:
+        """This unknown moved to x0, its step turned to the other side when x0 + step leaves the bounds."""
+        step = self.step if self.lower <= x0 + self.step <= self.upper else -self.step
+        return replace(self, x0=x0, step=step)
+
 
 def calibrated_unknown(study: Study, name: str, value: float, step: float) -> Unknown:
     s = study.parameters[name]
     factor = Factor(name, s.low, s.high, s.log, PARAMETERS[name].unit)
-    x0 = float(np.clip(factor.to_coded(value), -1.0, 1.0))
-    h = step if x0 + step <= 1.0 else -step
-    return Unknown(name, x0, -1.0, 1.0, h, factor=factor)
+    return Unknown(name, 0.0, -1.0, 1.0, step, factor=factor).at(float(np.clip(factor.to_coded(value), -1.0, 1.0)))
 
 
 def paired_change(got: np.ndarray, base: np.ndarray) -> tuple[float, float] | None:
