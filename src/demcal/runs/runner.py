@@ -89,6 +89,17 @@ MAX_OUTPUT_BYTES = int(float(os.environ.get("DEMCAL_MAX_OUTPUT_MB", "500")) * 1e
 OUTPUT_CHECK_S = 1.0
 OUTPUT_FLOOD = -1000  # launch's code for "killed: the solver flooded its output"
 SETPRIV = shutil.which("setpriv")  # util-linux: the solver dies with demcal, even on a SIGKILL of demcal
+# The parent-death signal is set in the child after the fork; a demcal killed before that leaves an orphan
+# nobody signals. prctl(2) says to check the parent afterwards: the shell execs the solver only if its parent
+# is still the demcal process that started it.
+PARENT_GUARD = 'if [ "$PPID" != "$1" ]; then exit 137; fi; shift; exec "$@"'
+
+
+def guarded(argv: list[str], parent_pid: int) -> list[str]:
+    """argv wrapped so that it dies with process `parent_pid`, even on a SIGKILL of it at any moment."""
+    if not SETPRIV:
+        return argv
+    return [SETPRIV, "--pdeathsig", "KILL", "--", "/bin/sh", "-c", PARENT_GUARD, "sh", str(parent_pid), *argv]
 
 
 def launch(argv: list[str], run_dir: Path, env_extra: dict[str, str], timeout_s: float) -> tuple[int | None, float]:
@@ -96,8 +107,7 @@ def launch(argv: list[str], run_dir: Path, env_extra: dict[str, str], timeout_s:
     Its own session lets a timeout kill the whole tree; the parent-death signal (setpriv, Linux) kills it
     if demcal itself is killed with SIGKILL, which no handler can catch."""
     env = {**os.environ, **env_extra}
-    if SETPRIV:
-        argv = [SETPRIV, "--pdeathsig", "KILL", "--", *argv]
+    argv = guarded(argv, os.getpid())
     if _STOPPING.is_set():  # demcal is being stopped: start nothing new
         raise KeyboardInterrupt
     start = time.monotonic()
