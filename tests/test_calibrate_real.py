@@ -84,7 +84,11 @@ def test_calibrate_recovers_hidden_point_and_reruns_from_cache(tmp_path):
                   "rsm_anova_drop.restitution_velocity.md", "rsm_solutions.csv", "verification.md", "summary.json"):
         assert (folder / "calibration" / table).exists(), table
 
+    stale = folder / "calibration" / f"rsm_round{len(summary['rsm']['rounds']) + 1}"
+    stale.mkdir()  # what an earlier calibration that took one more round would have left
+    (stale / "rsm_solutions.csv").write_text("an earlier calibration's\n")
     again = json.loads(demcal("calibrate", str(folder), "--json", check=True).stdout)
+    assert not stale.exists(), "a round this calibration did not run is removed"
     # a finished calibration costs no run: only a run that failed is tried again (the designed behaviour)
     failed = sum(r["failed"] for r in summary["runs"].values())
     assert sum(r["started"] for r in again["runs"].values()) == failed, failed_runs(folder)

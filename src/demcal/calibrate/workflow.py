@@ -8,6 +8,8 @@ Each stage writes its tables to STUDY/calibration/ as CSV and Markdown.
 from __future__ import annotations
 
 import math
+import re
+import shutil
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +33,15 @@ MIN_HALF_WIDTH = 0.25  # a moved or grown box's least half-width, in the factor'
 
 def target_name(target: tuple[str, str]) -> str:
     return f"{target[0]}.{target[1]}"
+
+
+def remove_stale_rounds(out, rounds: int) -> None:
+    """Remove rsm_round<k>/ folders beyond this calibration's `rounds`: an earlier calibration of the same
+    study that took more rounds left them, and they would read as part of this one."""
+    for path in out.glob("rsm_round*"):
+        match = re.fullmatch(r"rsm_round(\d+)", path.name)
+        if match and int(match.group(1)) > rounds and path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
 
 
 @dataclass(frozen=True, repr=False)
@@ -228,6 +239,7 @@ class Calibration(CalibrationMethod):
             box = step[1]
         for path in (self.out / f"rsm_round{len(rounds)}").iterdir():  # the answer's round, where reports look
             atomic_write(self.out / path.name, path.read_text())
+        remove_stale_rounds(self.out, len(rounds))
         surface["rounds"] = rounds
         self.notes += surface["notes"]  # the answer's round's (an earlier round's unmet target was moved on from)
         return surface
