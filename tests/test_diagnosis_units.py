@@ -405,6 +405,18 @@ def test_the_refit_surrogate_finds_an_effect_that_acts_above_a_threshold():
     assert usable_magnitudes(broken).tolist() == [0.25]
 
 
+def test_a_probes_standard_error_between_magnitudes_is_interpolated_never_the_off_points_zero():
+    # a refit at 0.05 of the range lies between "off" (exact, se 0) and the first probe (0.25, se 0.4): the
+    # change there is a fifth of the probe's and so is its error; the nearest probed magnitude would say 0
+    probe = Probe("bond_moment", ["k", "m"], np.array([0.0, *MAGNITUDES]),
+                  np.array([[[0.0], [1.0], [2.0], [4.0]], [[0.0], [0.0], [0.0], [0.0]]]),
+                  np.array([[[0.0], [0.4], [0.6], [1.0]], [[0.0], [0.3], [0.3], [0.3]]]), [])
+    assert probe.at([0.05, 0.0]) == pytest.approx([0.2])
+    assert probe.se_at([0.05, 0.0]) == pytest.approx([0.08])
+    assert probe.se_at([0.375, 0.0]) == pytest.approx([0.5])
+    assert probe.se_at([0.05, 0.25]) == pytest.approx([math.hypot(0.08, 0.3)])
+
+
 def test_a_refit_that_overshot_a_steep_response_is_not_finished():
     # the real run at full magnitude overshot (z +6 where the probe line said 0); the correction, exact there
     # and at the calibrated point, bends the curve between them: the next proposal lies between the probed

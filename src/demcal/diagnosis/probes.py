@@ -67,10 +67,13 @@ class Probe:
         return total
 
     def se_at(self, a) -> np.ndarray:
-        """The standard error of at(a), from the probed magnitude nearest to each a."""
+        """The standard error of at(a), interpolated as at(a) is: the probes share the base point's seeds, so
+        the errors of two neighbouring magnitudes are taken as fully correlated. Between "off" (exact: no
+        change) and the first probe it shrinks in proportion; a magnitude near "off" is never given the
+        off point's zero (which would make any change it predicts look certain)."""
         var = np.zeros(self.shift.shape[2])
         for k, ak in enumerate(a):
-            var += self.se[k, int(np.argmin(np.abs(self.magnitudes - ak)))] ** 2
+            var += np.array([np.interp(ak, self.magnitudes, self.se[k, :, i]) for i in range(self.se.shape[2])]) ** 2
         return np.sqrt(var)
 
     def seen(self, items: list[Element]) -> np.ndarray:
