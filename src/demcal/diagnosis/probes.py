@@ -58,22 +58,21 @@ class Probe:
     se: np.ndarray  # its standard error
     failures: list[str]
 
+    def _between(self, table: np.ndarray, k: int, ak: float) -> np.ndarray:
+        """Per element, table[k] (shift or se) linear between the probed magnitudes, at magnitude ak."""
+        return np.array([np.interp(ak, self.magnitudes, table[k, :, i]) for i in range(table.shape[2])])
+
     def at(self, a) -> np.ndarray:
         """The change at magnitudes a (one per parameter): each parameter's change, linear between the
         probed magnitudes, added up."""
-        total = np.zeros(self.shift.shape[2])
-        for k, ak in enumerate(a):
-            total += np.array([np.interp(ak, self.magnitudes, self.shift[k, :, i]) for i in range(self.shift.shape[2])])
-        return total
+        return sum((self._between(self.shift, k, ak) for k, ak in enumerate(a)), np.zeros(self.shift.shape[2]))
 
     def se_at(self, a) -> np.ndarray:
         """The standard error of at(a), interpolated as at(a) is: the probes share the base point's seeds, so
         the errors of two neighbouring magnitudes are taken as fully correlated. Between "off" (exact: no
         change) and the first probe it shrinks in proportion; a magnitude near "off" is never given the
         off point's zero (which would make any change it predicts look certain)."""
-        var = np.zeros(self.shift.shape[2])
-        for k, ak in enumerate(a):
-            var += np.array([np.interp(ak, self.magnitudes, self.se[k, :, i]) for i in range(self.se.shape[2])]) ** 2
+        var = sum((self._between(self.se, k, ak) ** 2 for k, ak in enumerate(a)), np.zeros(self.se.shape[2]))
         return np.sqrt(var)
 
     def seen(self, items: list[Element]) -> np.ndarray:
