@@ -9,11 +9,7 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 from demcal.runs.runner import SETPRIV, guarded, launch, processes_working_in
-
-pytestmark = pytest.mark.skipif(not SETPRIV, reason="setpriv (util-linux) is not installed")
 
 PARENT = """
 import sys
@@ -22,6 +18,11 @@ from demcal.runs.runner import launch
 print("launching", flush=True)
 launch(["sleep", "5"], Path(sys.argv[1]), {}, 60)
 """
+
+
+def test_setpriv_is_installed():
+    # util-linux, on every Debian machine: without it a SIGKILL of demcal leaves its solvers running
+    assert SETPRIV, "setpriv (util-linux) is not on PATH"
 
 
 def test_the_guarded_command_runs_under_its_parent_and_keeps_its_exit_code(tmp_path):
