@@ -314,6 +314,7 @@ def test_a_calibration_its_own_refit_improves_is_not_converged(tmp_path):
 
 class _Runs:
     """Stands in for the evaluator in one logic test: every point gives the same heap angles."""
+    pool_scope = None  # its seed scatter is pooled over the whole store, as the real evaluator's by default
 
     def __init__(self, angles):
         self.angles, self.points = angles, []

@@ -57,6 +57,7 @@ SLOPE, SCATTER = 10.0, 2.0  # deg per coded unit of friction_pp; deg of one run'
 class _Heaps:
     """Stands in for the evaluator: the heap angle rises SLOPE deg per coded unit of friction_pp from 20 deg
     at the range centre, and each run scatters by SCATTER deg (a seeded draw per point and seed)."""
+    pool_scope = None  # least squares sets its own scope
 
     def __init__(self, salt: int):
         self.salt, self.count, self.points = salt, SimpleNamespace(runs=0), []
@@ -164,3 +165,63 @@ def test_a_fit_that_cannot_reach_tolerance_stops_when_the_linear_model_promises_
     miss_stop, miss_run = (statistics.median(m for m, _ in x) for x in (stopping, running))
     assert runs_stop <= 0.75 * runs_run, (runs_stop, runs_run)  # 104 against 156 runs when written
     assert miss_stop <= miss_run + 0.1, (miss_stop, miss_run)
+
+
+def _stored_heaps(salt: int, started: list):
+    """Stands in for the runner (run_many) behind the real evaluator and store: each spec's run is the
+    _Heaps angle, saved in the study's store under a key of its own, and taken from there when asked
+    again (cached), so the seed scatter least squares pools comes from the store as with real runs."""
+    from dataclasses import replace as copy
+
+    from demcal.core.result import RunResult
+    from demcal.core.spec import run_key
+    heaps = _Heaps(salt)
+
+    def run_many(specs, store, folder, timeouts, workers, label, quiet):
+        out = []
+        for spec in specs:
+            files = {"deck": spec.canonical()}
+            key = run_key(files, "v")
+            done = store.load(key)
+            if done is not None:
+                out.append(copy(done, cached=True))
+                continue
+            coded = (dict(spec.parameters)["friction_pp"] - 0.5) / 0.3
+            test = str(dict(spec.conditions)["cylinder_radius_mm"])
+            angle = 20.0 + SLOPE * coded + heaps.noise(coded, spec.seed, test)
+            store.prepare(key, spec, "v", files)
+            result = RunResult(key=key, spec=spec, solver_version="v", responses={"angle_of_repose_deg": angle})
+            store.save(result)
+            started.append(spec)
+            out.append(result)
+        return out
+    return run_many
+
+
+def test_a_calibration_run_again_after_other_runs_joined_the_store_retraces_its_path(tmp_path, monkeypatch):
+    # runs that joined the store after the calibration (a diagnosis's, here seven points of wide scatter)
+    # change the seed scatter pooled over the store; pooled over what the calibration saw the first time,
+    # the repeat asks for the same runs and starts none. Without the snapshot it goes elsewhere
+    from demcal.core.result import RunResult
+    from demcal.core.spec import run_key
+    from demcal.evaluation import evaluator
+    started: list = []
+    monkeypatch.setattr(evaluator, "run_many", _stored_heaps(7, started))
+    study = load(write_study(tmp_path / "heaps", STUDY))
+
+    def calibrate() -> dict:
+        return LeastSquaresCalibration(study, quiet=True).run(until="iterate")["calibrated"]
+
+    first, runs = calibrate(), len(started)
+    assert runs > 6
+    for k in range(7):
+        for test in ("heap_a", "heap_b"):
+            for seed, angle in ((1, 14.0 + k), (2, 30.0 + k)):
+                spec = study.spec(test, {"friction_pp": 0.25 + 0.08 * k}, seed)
+                key = run_key({"deck": f"other {spec.canonical()}"}, "v")
+                study.store.prepare(key, spec, "v", {"deck": f"other {spec.canonical()}"})
+                study.store.save(RunResult(key=key, spec=spec, solver_version="v",
+                                           responses={"angle_of_repose_deg": angle}))
+    assert calibrate() == first and len(started) == runs
+    (study.outputs / "calibration" / "least_squares_pool.json").unlink()
+    assert calibrate() != first and len(started) > runs

@@ -8,7 +8,9 @@ the trust region grows and the sensitivities are *updated* from the step just ta
 update: the model is made exact along the step) instead of measured again, so an iteration costs one
 point, not one per parameter. A worse point is rejected, the region halves, and the sensitivities are
 measured afresh at the best point (an update that misled is not trusted twice). The two points are
-compared under one sigma (the trial's: the seed scatter pooled over the store as it is now). On tests
+compared under one sigma (the trial's: the seed scatter pooled over the store's runs when the calibration
+first started with these inputs and those it has asked for since, so that a resumed or repeated
+calibration retraces its path from the store). On tests
 whose runs scatter between seeds, the first rejection (or a first "every target within tolerance") doubles the
 seeds from then on and measures the best point and its sensitivities again on them: a point accepted on
 lucky seeds, or a finite difference that the seeds' luck turned the wrong way, would otherwise block
@@ -28,6 +30,8 @@ from the previous calibration and the diagnosis's refitted values); the DoE chai
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import dataclass, replace
 
@@ -39,13 +43,14 @@ from ..core.fileio import output_folder
 from ..core.tables import write_json, write_table
 from ..evaluation.elements import Element, elements
 from ..evaluation.evaluator import Evaluator
-from ..evaluation.scatter import chi2_noise_sd, seed_noise
+from ..evaluation.scatter import chi2_noise_sd, seed_noise, store_groups
 from ..evaluation.seeds import comparison_seeds
 from ..evaluation.sensitivity import calibrated_unknown, linear_fit, measure, measure_resolved
 from ..study.methods import LEAST_SQUARES
 from .method import CalibrationMethod, CalibrationSummary, value_lines
 
 MIN_TRUST = 0.02
+POOL_SNAPSHOT = "least_squares_pool"  # the store's runs at the first start with these inputs (_pool_scope)
 # the smallest chi2 gain worth a trial: one unit of chi2, and what the seeds' noise alone would make the
 # linear model promise 19 times in 20 (the noise of the residuals projected on the sensitivities' span)
 PROMISE_FLOOR = 1.0
@@ -107,6 +112,7 @@ class LeastSquaresCalibration(CalibrationMethod):
     def run(self, until: str = "verify") -> dict:
         seeds = list(range(1, self.config.replicates + 1))
         values = self.study.start_values()
+        self.evaluator.pool_scope = self._pool_scope(values)
         trust = self.cfg["trust"]
         history, stop = [], None
         unknowns = self._unknowns(values)
@@ -226,6 +232,32 @@ class LeastSquaresCalibration(CalibrationMethod):
         if trust < MIN_TRUST:
             return "stalled: no better point within a trust region of 0.02 coded units"
         return None
+
+    def _pool_scope(self, start: dict[str, float]) -> set[str]:
+        """The runs this calibration pools its seed scatter over: those of its tests the store held when it
+        first started with these inputs (their keys kept in calibration/least_squares_pool.json), and every
+        run it asks for after. Run again or resumed after a kill, it then pools at each step as it did the
+        first time and retraces its path from the store, whatever ran since (a diagnosis, another study
+        version's calibration); pooled over the store as it is now, a different sigma at the start would
+        send it elsewhere. Other inputs (measurements, ranges, settings, model) take a new snapshot."""
+        tests = sorted({e.test for e in self.items})
+        inputs = hashlib.sha256(json.dumps(
+            {"config": repr(self.config), "settings": self.cfg,
+             "measured": [[e.name, e.measured, e.measured_std] for e in self.items],
+             "ranges": {n: repr(self.study.parameters[n]) for n in self.config.factors},
+             "start": [self.study.spec(t, start, 1).digest() for t in tests]},
+            sort_keys=True, default=str).encode()).hexdigest()
+        path = self.out / f"{POOL_SNAPSHOT}.json"
+        try:
+            saved = json.loads(path.read_text())
+        except (OSError, ValueError):
+            saved = None
+        if isinstance(saved, dict) and saved.get("inputs") == inputs and isinstance(saved.get("runs"), list):
+            return {str(k) for k in saved["runs"]}
+        keys = sorted({r.key for groups in store_groups(self.study).values() for runs in groups for r in runs})
+        output_folder(self.study.outputs, "calibration")
+        write_json(self.out, POOL_SNAPSHOT, {"inputs": inputs, "runs": keys})
+        return set(keys)
 
     def _finish(self, best: tuple, history: list, stop: str, measurements: int, updates: int, seeds: list[int],
                 until: str) -> dict:

@@ -35,6 +35,9 @@ class Evaluator:
     quiet: bool = False
     count: RunCount = field(default_factory=RunCount)
     limit_failures: bool = True  # stop at the study's max_failed_fraction per batch (Optuna counts trials instead)
+    # the run keys a seed scatter measured through this evaluator may be pooled over (None: the whole store);
+    # every run it returns joins them, so a calibration that replays its path from the store pools as it did
+    pool_scope: set[str] | None = None
 
     def run(self, points: list[tuple[Study, dict[str, float], list[str]]], seeds: list[int],
             label: str, point_seeds: list[list[int]] | None = None) -> list[dict[str, list[RunResult]]]:
@@ -53,6 +56,8 @@ class Evaluator:
         first = points[0][0]
         results = run_many(specs, first.store, first.folder, timeouts, self.workers, label=label, quiet=self.quiet)
         self.count.add(results)
+        if self.pool_scope is not None:
+            self.pool_scope.update(r.key for r in results)
         if self.limit_failures:
             limit = first.calibration.max_failed_fraction if first.calibration else 0.5
             check_failure_limit(results, label, limit)

@@ -34,9 +34,10 @@ def _model_signature(spec) -> tuple:
     return (spec.solver, spec.geometry, spec.conditions, spec.contact_law, spec.effects, spec.material, spec.wall)
 
 
-def store_groups(study: Study, below_seed: int | None = None) -> dict[str, list[list[RunResult]]]:
+def store_groups(study: Study, below_seed: int | None = None,
+                 keys: set[str] | None = None) -> dict[str, list[list[RunResult]]]:
     """Per test of the study, the store's finished runs of that test and model, grouped by parameter point
-    (only those on seeds below `below_seed`, when given)."""
+    (only those on seeds below `below_seed`, and only those whose run key is in `keys`, when given)."""
     wanted = {name: _model_signature(study.spec(name)) for name in study.tests}
     groups: dict[tuple, list[RunResult]] = {}
     for row in rows(study):
@@ -44,6 +45,8 @@ def store_groups(study: Study, below_seed: int | None = None) -> dict[str, list[
         if r is None or not r.ok or row.test not in wanted or _model_signature(r.spec) != wanted[row.test]:
             continue
         if below_seed is not None and r.spec.seed >= below_seed:
+            continue
+        if keys is not None and r.key not in keys:
             continue
         groups.setdefault((row.test, r.spec.parameters), []).append(r)
     out: dict[str, list[list[RunResult]]] = {}
@@ -70,11 +73,13 @@ def pool(groups: list[np.ndarray], level: float) -> tuple[float, int, int]:
     return (math.sqrt(ss / df) if df else 0.0), df, k
 
 
-def pooled(study: Study, items: list[Element], here: dict[str, np.ndarray], below_seed: int | None = None) -> Scatter:
+def pooled(study: Study, items: list[Element], here: dict[str, np.ndarray], below_seed: int | None = None,
+           keys: set[str] | None = None) -> Scatter:
     """The pooled seed scatter of every element. `here`: per element, the values at the point being judged
     (its level decides which points are pooled; its own seeds are pooled too, from the store; when the
-    store holds none, they alone). `below_seed`: pool only runs on lower seeds (`store_groups`)."""
-    groups = store_groups(study, below_seed)
+    store holds none, they alone). `below_seed`, `keys`: pool only runs on lower seeds, or with these run
+    keys (`store_groups`)."""
+    groups = store_groups(study, below_seed, keys)
     std, dof, points = np.zeros(len(items)), np.zeros(len(items), int), np.zeros(len(items), int)
     for i, e in enumerate(items):
         mine = np.asarray(here.get(e.name, np.array([])), float)

@@ -123,14 +123,16 @@ def finite_differences(base_values: dict[str, np.ndarray], moved, unknowns: list
 def measure(evaluator: Evaluator, study: Study, base: dict[str, float], unknowns: list[Unknown],
             items: list[Element], seeds: list[int], label: str, below_seed: int | None = None) -> Sensitivity:
     """Run the base point and one perturbed point per unknown (all at once) and difference them. The seed
-    scatter is pooled over the store's runs (on seeds below `below_seed`, when given: scatter.pooled)."""
+    scatter is pooled over the store's runs (on seeds below `below_seed`, when given, and within the
+    evaluator's `pool_scope`: scatter.pooled)."""
     tests = list(study.tests)
     points = [(study, base, tests)] + [(study, {**base, u.name: u.actual(u.x0 + u.step)}, tests) for u in unknowns]
     results = evaluator.run(points, seeds, label=label)
     base_values = values_by_element(results[0], items)
     jac, se = finite_differences(base_values, results[1:], unknowns, items)
     mean = element_means(base_values, items)
-    scatter = pooled(study, items, base_values, below_seed)  # the store's points (below_seed), these included
+    # the store's points (below_seed, the evaluator's scope), these included
+    scatter = pooled(study, items, base_values, below_seed, evaluator.pool_scope)
     sim_std = scatter.std
     meas_std = np.array([e.measured_std for e in items])
     floor = SIGMA_FLOOR * np.maximum(np.abs([e.measured for e in items]), 1.0)
