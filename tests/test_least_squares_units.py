@@ -225,3 +225,33 @@ def test_a_calibration_run_again_after_other_runs_joined_the_store_retraces_its_
     assert calibrate() == first and len(started) == runs
     (study.outputs / "calibration" / "least_squares_pool.json").unlink()
     assert calibrate() != first and len(started) > runs
+
+
+def test_a_calibration_leaves_in_its_folder_only_what_it_wrote_and_the_methods_state(tmp_path, monkeypatch):
+    # a DoE chain, an Optuna search and an uncertainty left their files; least squares then calibrates (its
+    # runs stood in for: only which files it writes matters here). The report reads calibration/ whole, so
+    # the chain's screening and surface would show beside least squares' answer if they stayed
+    import os
+    import time
+
+    from demcal.calibrate import registry
+    folder = write_study(tmp_path / "heaps", STUDY)
+    out = folder / "calibration"
+    (out / "rsm_round2").mkdir(parents=True)
+    old = ["screen_anova_heap_a.json", "rsm_design.csv", "rsm_round2/rsm_design.csv", "uncertainty.json",
+           "verification.csv", "summary.json", "optuna.db", "least_squares_pool.json", "notes.txt"]
+    for name in old:
+        (out / name).write_text("{}")
+    hour_ago = time.time() - 3600
+    for path in [out / "rsm_round2", *(out / n for n in old)]:
+        os.utime(path, (hour_ago, hour_ago))
+
+    class Writes(LeastSquaresCalibration):
+        def run(self, until="verify"):
+            (self.out / "summary.json").write_text("{}")
+            (self.out / "verification.csv").write_text("target\n")
+            return {}
+    monkeypatch.setitem(registry.ENGINES, "least_squares", Writes)
+    registry.calibrate(load(folder))
+    assert sorted(p.name for p in out.iterdir()) == ["least_squares_pool.json", "notes.txt", "optuna.db",
+                                                      "summary.json", "verification.csv"]

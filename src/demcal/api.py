@@ -115,13 +115,13 @@ class Study:
     def calibrate(self, stage: str = "verify", workers: int | None = None, quiet: bool = True):
         """The study's [calibration] method to `stage` (the DoE chain's screen, ascent, rsm or verify): its
         summary, a CalibrationSummary of the method's own (calibrate/method.py)."""
-        from .calibrate.registry import ENGINES
+        from .calibrate.registry import ENGINES, calibrate
         study = self._measured()
         if study.calibration is None:
             raise StudyInvalid([Problem(str(study.file), "calibration", "the study has no [calibration] table",
                                         "targets = [\"test.observable\"], see README")])
         engine = ENGINES[study.calibration.method]
-        return engine.summary_type.from_json(engine(study, workers=workers, quiet=quiet).run(until=stage))
+        return engine.summary_type.from_json(calibrate(study, stage, workers, quiet))
 
     def compare(self, replicates: int = 3, workers: int | None = None, quiet: bool = True) -> Comparison:
         """Every test at the calibrated parameters: measured against simulated, z, trends."""

@@ -91,6 +91,7 @@ class LeastSquaresSummary(CalibrationSummary):
 class LeastSquaresCalibration(CalibrationMethod):
     settings = LEAST_SQUARES
     summary_type = LeastSquaresSummary
+    state_files = (f"{POOL_SNAPSHOT}.json",)
     widen_on_scatter = True  # double the seeds at the first rejection when the runs scatter (module text)
 
     def __post_init__(self):

@@ -58,6 +58,8 @@ class CalibrationMethod(ABC):
     notes: list[str] = field(default_factory=list)
     settings: ClassVar[MethodSettings]  # what it reads from [calibration] (study/methods.py)
     summary_type: ClassVar[type[CalibrationSummary]]  # the fields of its summary
+    # files of calibration/ (fnmatch patterns) it keeps across calibrations, resumable state, not tables
+    state_files: ClassVar[tuple[str, ...]] = ()
 
     def __post_init__(self):
         self.config = self.study.calibration

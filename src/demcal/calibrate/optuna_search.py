@@ -106,6 +106,7 @@ class OptunaSummary(CalibrationSummary):
 class OptunaCalibration(CalibrationMethod):
     settings = OPTUNA
     summary_type = OptunaSummary
+    state_files = ("optuna.db*",)  # the default storage (SQLite and its journal): a run again resumes its trials
 
     def __post_init__(self):
         super().__post_init__()

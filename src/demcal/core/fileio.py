@@ -74,3 +74,26 @@ def atomic_write(path: Path, content: str | bytes) -> None:
         if isinstance(exc, OSError):  # a full disk, a lost permission: say which file could not be written
             raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
         raise
+
+
+def remove_older(folder: Path, before: float, patterns: tuple[str, ...], keep: tuple[str, ...] = ()) -> list[str]:
+    """Remove the entries of `folder` whose name matches a pattern of `patterns` and none of `keep` (fnmatch)
+    and that were last modified before `before` (a time.time()); a folder goes whole, a symbolic link as the
+    link (never what it points to). Returns the names removed."""
+    import fnmatch
+    import shutil
+
+    def matches(name: str, among: tuple[str, ...]) -> bool:
+        return any(fnmatch.fnmatch(name, p) for p in among)
+    removed = []
+    if not folder.is_dir() or folder.is_symlink():
+        return removed
+    for path in sorted(folder.iterdir()):
+        if not matches(path.name, patterns) or matches(path.name, keep) or path.lstat().st_mtime >= before:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        removed.append(path.name)
+    return removed
