@@ -167,43 +167,46 @@ def test_a_fit_that_cannot_reach_tolerance_stops_when_the_linear_model_promises_
     assert miss_stop <= miss_run + 0.1, (miss_stop, miss_run)
 
 
+def _save_run(store, spec, angle: float, deck: str):
+    """A finished heap run of `spec` in `store`, under the key of its (stand-in) deck."""
+    from demcal.core.result import RunResult
+    from demcal.core.spec import run_key
+    key = run_key({"deck": deck}, "v")
+    store.prepare(key, spec, "v", {"deck": deck})
+    result = RunResult(key=key, spec=spec, solver_version="v", responses={"angle_of_repose_deg": angle})
+    store.save(result)
+    return result
+
+
 def _stored_heaps(salt: int, started: list):
     """Stands in for the runner (run_many) behind the real evaluator and store: each spec's run is the
     _Heaps angle, saved in the study's store under a key of its own, and taken from there when asked
     again (cached), so the seed scatter least squares pools comes from the store as with real runs."""
     from dataclasses import replace as copy
 
-    from demcal.core.result import RunResult
     from demcal.core.spec import run_key
     heaps = _Heaps(salt)
 
     def run_many(specs, store, folder, timeouts, workers, label, quiet):
         out = []
         for spec in specs:
-            files = {"deck": spec.canonical()}
-            key = run_key(files, "v")
-            done = store.load(key)
+            done = store.load(run_key({"deck": spec.canonical()}, "v"))
             if done is not None:
                 out.append(copy(done, cached=True))
                 continue
             coded = (dict(spec.parameters)["friction_pp"] - 0.5) / 0.3
             test = str(dict(spec.conditions)["cylinder_radius_mm"])
-            angle = 20.0 + SLOPE * coded + heaps.noise(coded, spec.seed, test)
-            store.prepare(key, spec, "v", files)
-            result = RunResult(key=key, spec=spec, solver_version="v", responses={"angle_of_repose_deg": angle})
-            store.save(result)
+            out.append(_save_run(store, spec, 20.0 + SLOPE * coded + heaps.noise(coded, spec.seed, test),
+                                 spec.canonical()))
             started.append(spec)
-            out.append(result)
         return out
     return run_many
 
 
 def test_a_calibration_run_again_after_other_runs_joined_the_store_retraces_its_path(tmp_path, monkeypatch):
-    # runs that joined the store after the calibration (a diagnosis's, here seven points of wide scatter)
-    # change the seed scatter pooled over the store; pooled over what the calibration saw the first time,
-    # the repeat asks for the same runs and starts none. Without the snapshot it goes elsewhere
-    from demcal.core.result import RunResult
-    from demcal.core.spec import run_key
+    # runs that joined the store after the calibration (a diagnosis's, here seven points of each heap, of
+    # wide scatter) change the seed scatter pooled over the store; pooled over what the calibration saw the
+    # first time, the repeat asks for the same runs and starts none. Without the snapshot it goes elsewhere
     from demcal.evaluation import evaluator
     started: list = []
     monkeypatch.setattr(evaluator, "run_many", _stored_heaps(7, started))
@@ -218,10 +221,7 @@ def test_a_calibration_run_again_after_other_runs_joined_the_store_retraces_its_
         for test in ("heap_a", "heap_b"):
             for seed, angle in ((1, 14.0 + k), (2, 30.0 + k)):
                 spec = study.spec(test, {"friction_pp": 0.25 + 0.08 * k}, seed)
-                key = run_key({"deck": f"other {spec.canonical()}"}, "v")
-                study.store.prepare(key, spec, "v", {"deck": f"other {spec.canonical()}"})
-                study.store.save(RunResult(key=key, spec=spec, solver_version="v",
-                                           responses={"angle_of_repose_deg": angle}))
+                _save_run(study.store, spec, angle, f"other {spec.canonical()}")
     assert calibrate() == first and len(started) == runs
     (study.outputs / "calibration" / "least_squares_pool.json").unlink()
     assert calibrate() != first and len(started) > runs

@@ -8,7 +8,9 @@ place.
 """
 from __future__ import annotations
 
+import fnmatch
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -76,18 +78,14 @@ def atomic_write(path: Path, content: str | bytes) -> None:
         raise
 
 
-def remove_older(folder: Path, before: float, patterns: tuple[str, ...], keep: tuple[str, ...] = ()) -> list[str]:
+def remove_older(folder: Path, before: float, patterns: tuple[str, ...], keep: tuple[str, ...] = ()) -> None:
     """Remove the entries of `folder` whose name matches a pattern of `patterns` and none of `keep` (fnmatch)
     and that were last modified before `before` (a time.time()); a folder goes whole, a symbolic link as the
-    link (never what it points to). Returns the names removed."""
-    import fnmatch
-    import shutil
-
+    link (never what it points to)."""
     def matches(name: str, among: tuple[str, ...]) -> bool:
         return any(fnmatch.fnmatch(name, p) for p in among)
-    removed = []
     if not folder.is_dir() or folder.is_symlink():
-        return removed
+        return
     for path in sorted(folder.iterdir()):
         if not matches(path.name, patterns) or matches(path.name, keep) or path.lstat().st_mtime >= before:
             continue
@@ -95,5 +93,3 @@ def remove_older(folder: Path, before: float, patterns: tuple[str, ...], keep: t
             shutil.rmtree(path)
         else:
             path.unlink()
-        removed.append(path.name)
-    return removed
