@@ -2,7 +2,10 @@
 measurements were made outside demcal (hand-written decks, their own post-processing, model-form
 differences a laboratory has)?
 
-    python3 benchmarks/diagnosis.py [--cases a,b] [--seeds 1,2,3] [--workers 2]
+    .venv/bin/python benchmarks/diagnosis.py [--cases a,b] [--seeds 1,2,3] [--table]
+
+(the project's environment: it imports demcal and tomlkit; each demcal command runs one solver run per
+core.)
 
 Each case folder in benchmarks/diagnosis_cases/ holds the study a user would write (the model without
 the hidden effect), the measured sets made by the laboratory scripts (make_case.py; one set per noise
