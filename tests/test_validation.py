@@ -254,6 +254,28 @@ def test_effect_a_geometry_cannot_represent(tmp_path):
     assert_field(problems_for(tmp_path, text), "model.effects", "cannot represent effect 'particle_shape'")
 
 
+def test_a_drop_test_takes_a_size_spread_as_moot_and_the_diagnosis_may_try_it(tmp_path):
+    # one grain of the material radius, as the inclined plane's bodies: a study of heaps and a drop is
+    # still a study in which a size spread can be switched on, or diagnosed as missing on the heaps
+    from demcal.diagnosis.diagnose import candidate_effects
+    from demcal.diagnosis.probes import moot_tests
+    from demcal.runs.runner import render_files
+    from conftest import DROP_STUDY
+    drop_test = DROP_STUDY.split("[[tests]]")[1]
+    text = REPOSE_STUDY + "\n[[tests]]" + drop_test
+    folder = write_study(tmp_path / "plain", text)
+    study = load(folder)
+    allowed, refused = candidate_effects(study)
+    assert "size_distribution" in allowed, refused.get("size_distribution")
+    assert moot_tests(study, "size_distribution") == {"drop"}
+    spread = load(write_study(tmp_path / "spread", text.replace('effects = ["rolling_resistance"]',
+                                                                'effects = ["rolling_resistance", "size_distribution"]')))
+    decks = [render_files(s.spec("drop"), f) for s, f in ((study, folder), (spread, tmp_path / "spread"))]
+    body = [{n: [line.strip() for line in t.splitlines() if line.strip() and not line.startswith("#")]
+             for n, t in d.items()} for d in decks]
+    assert body[0] == body[1]  # the solver reads the same commands: the header comment names the effects
+
+
 def test_bonded_specimens_refuse_particle_shape(tmp_path):
     text = BENDING_STUDY.replace('effects = ["bonds"]', 'effects = ["bonds", "particle_shape"]')
     assert_field(problems_for(tmp_path, text), "model.effects", "cannot represent effect 'particle_shape'")

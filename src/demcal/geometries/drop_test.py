@@ -33,7 +33,11 @@ class DropTest(Geometry):
     description = "a sphere dropped from rest onto a plate; restitution from rebound velocity and height"
     timestep_condition = "timestep_rayleigh_fraction"
     single_particle = True
-    unsupported_effects = ("size_distribution", "particle_shape")  # one sphere (and one clump) of the material radius
+    unsupported_effects = ("particle_shape",)  # the test's body is a sphere by definition
+    # one sphere of the material radius (the mean size), as a laboratory drops one typical grain; the bed,
+    # when it is the target, of the same spheres: a size spread leaves it as it is (so a study with a drop
+    # test can still take, or be diagnosed for, a size spread on its other tests)
+    moot_effects = ("size_distribution",)
     conditions = (
         Condition("target", "", "plate", "plate (particle-wall restitution) or bed (a layer of the same "
                   "particles, held in place: particle-particle restitution)", choices=("plate", "bed")),
