@@ -14,7 +14,7 @@ and seed the whole loop runs through the command line, as a user would run it:
 
     calibrate -> compare -> diagnose -> add-effect TRUTH -> calibrate -> compare
 
-and one record is appended to benchmarks/results/diagnosis.json at once (schema in the README). The
+and one record is appended to benchmarks/results/diagnosis.json at once (schema in docs/developing.md). The
 runs live in benchmarks/results/diagnosis-work/ (not committed): an interrupted benchmark, run again,
 takes its finished records as they are and its runs from the store.
 """
@@ -102,7 +102,7 @@ def one(case: Path, seed: int, commit: str) -> dict:
             "diagnosis_runs": runs_of(diagnosis), "runs": runs, "runs_by_step": stages,
             # fewer started than used: the loop took runs from an earlier loop's store (those of the same run
             # keys), and its wall time is not a loop's
-            "runs_started": sum(started.values()),
+            "runs_started": sum(started.values()), "runs_started_by_step": started,
             "wall_s": round(time.time() - start, 1),
             "demcal_commit": commit}
 
