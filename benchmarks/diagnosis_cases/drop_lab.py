@@ -24,16 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, run_liggghts
-
-
-def plate(half: float) -> str:
-    c = [(-half, -half, 0.0), (half, -half, 0.0), (half, half, 0.0), (-half, half, 0.0)]
-    lines = ["solid plate"]
-    for a, b, d in ((c[0], c[1], c[2]), (c[0], c[2], c[3])):
-        lines += ["facet normal 0 0 1", "outer loop"] + [f"vertex {p[0]:.6e} {p[1]:.6e} {p[2]:.6e}" for p in (a, b, d)]
-        lines += ["endloop", "endfacet"]
-    return "\n".join(lines + ["endsolid plate"]) + "\n"
+from labkit import (DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, flat_plate, material_arguments,
+                    run_liggghts)
 
 
 def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float, float]:
@@ -82,7 +74,7 @@ thermo 100000
 run {steps}
 """
     # released off the diagonal edge between the plate's two facets, where a grain would touch both
-    return text, {"plate.stl": plate(10 * r)}, h0, r
+    return text, {"plate.stl": flat_plate("plate", 10 * r, 10 * r)}, h0, r
 
 
 def restitution(z: np.ndarray, h0: float, r: float) -> float:
@@ -101,15 +93,9 @@ def main() -> int:
     p.add_argument("--drop-height-mm", type=float, default=50.0)
     p.add_argument("--release-sd-mm", type=float, default=0.5)
     p.add_argument("--fps", type=float, default=1000.0)
-    p.add_argument("--friction-pp", type=float, default=0.5)
-    p.add_argument("--friction-pw", type=float, default=0.5)
-    p.add_argument("--radius-mm", type=float, default=2.0)
     p.add_argument("--steps-per-impact", type=int, default=200, help="time steps over the impact's duration")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--work", type=Path, required=True)
-    for unused in ("--cohesion-J-m3", "--rolling-pp", "--rolling-pw", "--lift-speed-m-s", "--size-spread",
-                   "--dt-fraction"):
-        p.add_argument(unused, type=float, default=0.0)  # the material's other properties: no part in one grain's drop
+    material_arguments(p, 2.0, ("--cohesion-J-m3", "--rolling-pp", "--rolling-pw", "--lift-speed-m-s", "--size-spread",
+                                "--dt-fraction"))  # no part in one grain's drop
     a = p.parse_args()
     text, files, h0, r = deck(a)
     run_liggghts(a.work, "in.drop", text, files)

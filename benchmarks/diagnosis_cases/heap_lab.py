@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, run_liggghts
+from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, material_arguments, run_liggghts
 
 FLOOR_ROLLING = 0.3
 
@@ -180,19 +180,15 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--cylinder-radius-mm", type=float, required=True)
     p.add_argument("--particles", type=int, required=True)
-    p.add_argument("--friction-pp", type=float, default=0.5)
-    p.add_argument("--friction-pw", type=float, default=0.5)
     p.add_argument("--rolling-pp", type=float, default=0.0)
     p.add_argument("--rolling-pw", type=float, default=0.0)
     p.add_argument("--cohesion-J-m3", type=float, default=0.0)
-    p.add_argument("--radius-mm", type=float, default=1.5)
     p.add_argument("--size-spread", type=float, default=0.0, help="relative: three classes r(1-s), r, r(1+s)")
     p.add_argument("--lift-speed-m-s", type=float, default=0.05)
     p.add_argument("--dt-fraction", type=float, default=0.08, help="time step, fraction of the Rayleigh time")
     p.add_argument("--settle-s", type=float, default=1.0)
     p.add_argument("--plate-rolling-model", default="cdt", choices=("cdt", "epsd2"))
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--work", type=Path, required=True)
+    material_arguments(p, 1.5)
     a = p.parse_args()
     text, files = deck(a)
     run_liggghts(a.work, "in.heap", text, files)

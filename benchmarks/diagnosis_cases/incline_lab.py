@@ -24,16 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, run_liggghts
-
-
-def plate(half_x: float, half_y: float) -> str:
-    c = [(-half_x, -half_y, 0.0), (half_x, -half_y, 0.0), (half_x, half_y, 0.0), (-half_x, half_y, 0.0)]
-    lines = ["solid table"]
-    for a, b, d in ((c[0], c[1], c[2]), (c[0], c[2], c[3])):
-        lines += ["facet normal 0 0 1", "outer loop"] + [f"vertex {p[0]:.6e} {p[1]:.6e} {p[2]:.6e}" for p in (a, b, d)]
-        lines += ["endloop", "endfacet"]
-    return "\n".join(lines + ["endsolid table"]) + "\n"
+from labkit import (DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, flat_plate, material_arguments,
+                    run_liggghts)
 
 
 def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float]:
@@ -100,7 +92,7 @@ fix rec all print {record} "TABLE ${{t}} ${{bx}} ${{bz}} ${{sx}} ${{sz}}" screen
 fix turn all move/mesh mesh table rotate origin 0 0 0 axis 0 1 0 period {period}
 run {tilt_steps}
 """
-    return text, {"table.stl": plate(half_x, half_y)}, rate
+    return text, {"table.stl": flat_plate("table", half_x, half_y)}, rate
 
 
 def onsets(rows: np.ndarray, rate: float, radius: float) -> tuple[float, float]:
@@ -118,20 +110,14 @@ def onsets(rows: np.ndarray, rate: float, radius: float) -> tuple[float, float]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--friction-pp", type=float, default=0.5)
-    p.add_argument("--friction-pw", type=float, default=0.5)
     p.add_argument("--rolling-pw", type=float, default=0.0)
-    p.add_argument("--radius-mm", type=float, default=2.0)
     p.add_argument("--tilt-rate-deg-s", type=float, default=3.0)
     p.add_argument("--record-deg", type=float, default=0.05)
     p.add_argument("--max-angle-deg", type=float, default=36.0)
     p.add_argument("--settle-s", type=float, default=0.3)
     p.add_argument("--dt-fraction", type=float, default=0.15, help="time step, fraction of the Rayleigh time")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--work", type=Path, required=True)
     # the heap's material arguments are accepted and have no part in this test
-    for unused in ("--rolling-pp", "--cohesion-J-m3", "--size-spread", "--lift-speed-m-s"):
-        p.add_argument(unused, type=float, default=0.0)
+    material_arguments(p, 2.0, ("--rolling-pp", "--cohesion-J-m3", "--size-spread", "--lift-speed-m-s"))
     a = p.parse_args()
     text, files, rate = deck(a)
     run_liggghts(a.work, "in.table", text, files)
