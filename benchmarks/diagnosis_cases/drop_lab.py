@@ -20,12 +20,11 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from labkit import (DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, flat_plate, material_arguments,
-                    run_liggghts)
+from labkit import (DENSITY, POISSON, PREAMBLE, WALL_YOUNG_PA, YOUNG_PA, flat_plate, grain_and_wall,
+                    material_arguments, run_liggghts)
 
 
 def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float, float]:
@@ -43,21 +42,13 @@ def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float, float]:
     fall = math.sqrt(2 * h0 / 9.81)
     steps = int(math.ceil(3.2 * fall / dt))  # the fall, the rebound to its apex and back down
     text = f"""# laboratory drop test: one grain released {h0 * 1e3:.3f} mm above a steel plate
-atom_style granular
-atom_modify map array
-boundary f f f
-newton off
-communicate single vel yes
-units si
+{PREAMBLE}
 region box block {-20 * r} {20 * r} {-20 * r} {20 * r} {-2 * r} {h0 + 4 * r} units box
 create_box 2 box
 neighbor {0.5 * r} bin
 neigh_modify delay 0
 hard_particles yes
-fix p1 all property/global youngsModulus peratomtype {YOUNG_PA} {WALL_YOUNG_PA}
-fix p2 all property/global poissonsRatio peratomtype {POISSON} {POISSON}
-fix p3 all property/global coefficientRestitution peratomtypepair 2 {' '.join([str(RESTITUTION)] * 4)}
-fix p4 all property/global coefficientFriction peratomtypepair 2 {a.friction_pp} {a.friction_pw} {a.friction_pw} {a.friction_pw}
+{grain_and_wall(a.friction_pp, a.friction_pw)}
 pair_style gran model hertz tangential history
 pair_coeff * *
 timestep {dt}

@@ -27,11 +27,10 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from labkit import DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, material_arguments, run_liggghts
+from labkit import DENSITY, POISSON, PREAMBLE, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, material_arguments, run_liggghts
 
 FLOOR_ROLLING = 0.3
 
@@ -108,12 +107,7 @@ def deck(a: argparse.Namespace) -> tuple[str, dict[str, str]]:
         f"t{i} {1 / len(radii)}" for i in range(len(radii)))
     steps = lambda seconds: int(math.ceil(seconds / dt))  # noqa: E731
     text = f"""# laboratory heap: lifting cylinder R {a.cylinder_radius_mm} mm, {a.particles} spheres
-atom_style granular
-atom_modify map array
-boundary f f f
-newton off
-communicate single vel yes
-units si
+{PREAMBLE}
 region box block {-half} {half} {-half} {half} {-3 * r} {cyl_h + lift + 6 * r} units box
 create_box 3 box
 neighbor {0.6 * r} bin

@@ -20,12 +20,11 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from labkit import (DENSITY, POISSON, RESTITUTION, WALL_YOUNG_PA, YOUNG_PA, flat_plate, material_arguments,
-                    run_liggghts)
+from labkit import (DENSITY, POISSON, PREAMBLE, YOUNG_PA, flat_plate, grain_and_wall,
+                    material_arguments, run_liggghts)
 
 
 def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float]:
@@ -46,21 +45,13 @@ def deck(a: argparse.Namespace) -> tuple[str, dict[str, str], float]:
                                                                                         11 / 6 * math.pi))
     rolling = " rolling_friction cdt" if a.rolling_pw > 0 else ""
     text = f"""# laboratory tilting table: one sphere and a three-sphere sled, the table turned at {a.tilt_rate_deg_s} deg/s
-atom_style granular
-atom_modify map array
-boundary f f f
-newton off
-communicate single vel yes
-units si
+{PREAMBLE}
 region box block {-half_x} {half_x} {-half_y} {half_y} {-half_x} {half_x} units box
 create_box 2 box
 neighbor {0.5 * r} bin
 neigh_modify delay 0
 hard_particles yes
-fix p1 all property/global youngsModulus peratomtype {YOUNG_PA} {WALL_YOUNG_PA}
-fix p2 all property/global poissonsRatio peratomtype {POISSON} {POISSON}
-fix p3 all property/global coefficientRestitution peratomtypepair 2 {' '.join([str(RESTITUTION)] * 4)}
-fix p4 all property/global coefficientFriction peratomtypepair 2 {a.friction_pp} {a.friction_pw} {a.friction_pw} {a.friction_pw}
+{grain_and_wall(a.friction_pp, a.friction_pw)}
 fix p5 all property/global coefficientRollingFriction peratomtypepair 2 0.0 {a.rolling_pw} {a.rolling_pw} {a.rolling_pw}
 pair_style gran model hertz tangential history{rolling}
 pair_coeff * *

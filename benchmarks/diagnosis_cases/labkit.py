@@ -13,6 +13,24 @@ WALL_YOUNG_PA = 2.0e11
 RESTITUTION = 0.5
 
 
+# the first lines of every deck of the laboratory: granular atoms, a closed box, SI units
+PREAMBLE = """atom_style granular
+atom_modify map array
+boundary f f f
+newton off
+communicate single vel yes
+units si"""
+
+
+def grain_and_wall(friction_pp: float, friction_pw: float) -> str:
+    """The contact properties of a deck of two atom types, the grains (1) and a wall (2): moduli, the
+    restitution, the friction between grains and against the wall."""
+    return f"""fix p1 all property/global youngsModulus peratomtype {YOUNG_PA} {WALL_YOUNG_PA}
+fix p2 all property/global poissonsRatio peratomtype {POISSON} {POISSON}
+fix p3 all property/global coefficientRestitution peratomtypepair 2 {' '.join([str(RESTITUTION)] * 4)}
+fix p4 all property/global coefficientFriction peratomtypepair 2 {friction_pp} {friction_pw} {friction_pw} {friction_pw}"""
+
+
 def material_arguments(p: argparse.ArgumentParser, radius_mm: float, ignored: tuple[str, ...] = ()) -> None:
     """The arguments every test of the laboratory takes: the powder's friction and grain radius, the
     specimen's seed and the work folder; `ignored` are the material's other properties, which the case
