@@ -288,6 +288,19 @@ def test_within_noise_says_nothing_is_missing(tmp_path):
     assert d["verdict_kind"] == "nothing" and "nothing is missing" in d["verdict"]
 
 
+def test_a_candidate_past_the_95_percent_test_but_short_of_the_bar_is_named_as_a_hint_not_a_finding(tmp_path):
+    # both heaps 1.8 deg too flat (z 1.6 each, chi2 5.2): cohesion's refit leaves z 0.1, a gain of 5.2, past
+    # chi2_95(1) = 3.84 and short of chi2_99(1) = 6.63
+    d = _case(tmp_path, [-1.8, -1.8], {"cohesion": (0.5, [0.1, -0.1])}, {"cohesion": [[0.5, 0.5], [1, 1], [3, 3]]})
+    (c,) = d["candidates"]
+    assert c["plausible"] and not c["beyond_noise"] and d["verdict_kind"] == "nothing", d["verdict"]
+    assert "nothing is missing" in d["verdict"] and "Nearest to the bar: cohesion" in d["verdict"], d["verdict"]
+    # a gain inside the 95 % test names no candidate
+    d = _case(tmp_path / "b", [0.9, -1.2], {"cohesion": (0.25, [0.5, -0.9])},
+              {"cohesion": [[0.3, 0.1], [1, 0.5], [3, 1.5]]})
+    assert d["verdict_kind"] == "nothing" and "Nearest to the bar" not in d["verdict"], d["verdict"]
+
+
 def test_a_misfit_spread_over_every_element_within_3_sd_is_nothing_missing_with_the_bar_named(tmp_path):
     # both heaps 3 deg too steep (z 2.7 each): chi2 14.4 on 1 dof is beyond the 99 % bar (6.6), no element
     # beyond 3 sd, and no candidate gains: a model-form misfit, not a missing effect

@@ -450,6 +450,7 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
     trend_note = (f" {', '.join(wrong_trend)} would lower the error but pushes the trend across conditions the "
                   "wrong way, so it is not the answer." if wrong_trend else "")
     if best is None:
+        note = _hint_note(ranked, baseline) + note
         if within_noise:
             return "nothing", ("The misfit is within noise: nothing is missing (no candidate reduces the error "
                                "beyond noise)." + trend_note + note)
@@ -481,6 +482,21 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
         text += (f"; after its refit the residual still changes across conditions ({_trends_after(best)}), so "
                  "more is missing or the tests' conditions differ")
     return "missing", text + "." + apart + trend_note + note
+
+
+def _hint_note(ranked: list[dict], baseline: dict) -> str:
+    """The candidate nearest to the bar when none passes it: one that lowers chi2 past the 95 % test of its
+    added parameters and keeps the trends, short of the bar that says something is missing. A hint for the
+    next tests, not a finding (with several candidates, one passes the 95 % test now and then by chance)."""
+    near = next((c for c in ranked if c["plausible"] and c["matches_trends"] and not c["beyond_noise"]), None)
+    if near is None:
+        return ""
+    k = near["parameters_added"]
+    bar_95 = max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k)
+    return (f" Nearest to the bar: {near['effect']}, whose refit lowers chi2 from {baseline['chi2_best']:.3g} to "
+            f"{near['chi2_after']:.3g} (by {near['chi2_reduction']:.3g}: past the 95 % test {bar_95:.3g} of "
+            f"{k} added parameter{'s' if k != 1 else ''}, short of the bar {near['noise_threshold']:.3g} that says "
+            f"it is missing); a hint, not a finding: tests that {near['effect']} moves more would settle it.")
 
 
 def _unconfirmed_note(ranked: list[dict], baseline: dict) -> str:
