@@ -220,7 +220,7 @@ def _candidate_row(study: Study, h: Hypothesis, items, calibrated, sens, ref: _R
     matches = all(t["matches"] for t in trends)
     # an alternative to a candidate beyond noise: it must improve the fit by the information criteria
     # alone (the seed-noise bar asks whether anything is missing, not which)
-    plausible = bool(reduction > max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k) and seen.any())
+    plausible = bool(reduction > _bar_95(k) and seen.any())
     left = zc[np.isfinite(zc)]
     within_after = bool(row["chi2_after"] <= chi2_dist.ppf(WITHIN_NOISE_QUANTILE, max(1, ref.n - ref.p - k))
                         and np.all(np.abs(left) <= WITHIN_NOISE_Z))
@@ -484,6 +484,12 @@ def _verdict(within_noise: bool, ranked: list[dict], best: dict | None, ties: li
     return "missing", text + "." + apart + trend_note + note
 
 
+def _bar_95(k: int) -> float:
+    """The gain in chi2 a candidate of k added parameters must pass to improve the fit at all: the 95 % test,
+    and at least AIC's 2 per parameter."""
+    return max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k)
+
+
 def _hint_note(ranked: list[dict], baseline: dict) -> str:
     """The candidate nearest to the bar when none passes it: one that lowers chi2 past the 95 % test of its
     added parameters and keeps the trends, short of the bar that says something is missing. A hint for the
@@ -492,7 +498,7 @@ def _hint_note(ranked: list[dict], baseline: dict) -> str:
     if near is None:
         return ""
     k = near["parameters_added"]
-    bar_95 = max(float(chi2_dist.ppf(0.95, max(k, 1))), 2.0 * k)
+    bar_95 = _bar_95(k)
     return (f" Nearest to the bar: {near['effect']}, whose refit lowers chi2 from {baseline['chi2_best']:.3g} to "
             f"{near['chi2_after']:.3g} (by {near['chi2_reduction']:.3g}: past the 95 % test {bar_95:.3g} of "
             f"{k} added parameter{'s' if k != 1 else ''}, short of the bar {near['noise_threshold']:.3g} that says "
