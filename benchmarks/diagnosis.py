@@ -124,6 +124,17 @@ def fresh_loop(record: dict) -> bool:
     return record.get("runs_started", record["runs"]) * 2 >= record["runs"]
 
 
+def on_current_code(records: list[dict]) -> int:
+    """How many records ran on the code as it stands: nothing under src/ changed between their commit and
+    HEAD (a later commit that changed only the benchmark or the docs leaves a record current)."""
+    same: dict[str, bool] = {}
+    for c in {r["demcal_commit"] for r in records}:
+        out = subprocess.run(["git", "diff", "--quiet", c, "HEAD", "--", "src"], cwd=HERE.parent,
+                             capture_output=True, check=False)
+        same[c] = out.returncode == 0  # 1: src/ differs; 128: a commit git does not know
+    return sum(same[r["demcal_commit"]] for r in records)
+
+
 def _median(values: list):
     """The upper median (a value of the list, as the table shows records' values)."""
     return sorted(values)[len(values) // 2]
@@ -162,7 +173,9 @@ def table(records: list[dict]) -> str:
               f"{sum(1 for r in effect if r['verdict_kind'] == 'missing' and r['ranked'][:1] != [r['truth']])}. "
               f"Wall times: the median over loops that started at least half their runs; "
               f"{sum(not fresh_loop(r) for r in records)} of {len(records)} records took most of their runs from an "
-              f"earlier loop's store (a re-run on a later commit) and are left out of it."]
+              f"earlier loop's store (a re-run on a later commit) and are left out of it. "
+              f"{on_current_code(records)} of {len(records)} records ran on the code as it stands (src/ unchanged "
+              f"since their commit)."]
     return "\n".join(lines)
 
 
