@@ -753,7 +753,8 @@ def test_a_parameter_the_baseline_holds_at_a_bound_is_named_with_the_refits_that
     # at coded 0.5, rolling resistance's keeps it at the top
     args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
     study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, coded=0.5)
-    cal[0] = Unknown("friction_pp", 1.0, -1.0, 1.0, -0.2)
+    from demcal.evaluation.factors import Factor
+    cal[0] = Unknown("friction_pp", 1.0, -1.0, 1.0, -0.2, factor=Factor("friction_pp", 0.1, 0.9, unit="1"))
     held = Hypothesis("rolling_resistance", hyps[1].probe, [replace(hyps[1].evaluations[0], coded=np.ones(1))])
     d = analyse(study, sens, cal, hyps + [held], items)
     assert d["held_at_bounds"] == {"friction_pp": "high"}
@@ -761,6 +762,8 @@ def test_a_parameter_the_baseline_holds_at_a_bound_is_named_with_the_refits_that
     assert by["cohesion"]["frees"] == ["friction_pp"] and by["rolling_resistance"]["frees"] == []
     assert "holds friction_pp at the high end" in d["verdict"] and "leave it inside: cohesion" in d["verdict"]
     assert "rolling_resistance (chi2" not in d["verdict"]
+    # its refitted value (coded 0.5 of 0.1-0.9); a dimensionless one as a bare number, not "0.7 1"
+    assert "friction_pp 0.7)" in d["verdict"], d["verdict"]
     # inside its range: nothing is said
     study, sens, cal, hyps, items = _hypotheses(tmp_path / "b", *args, coded=0.5)
     d = analyse(study, sens, cal, hyps, items)

@@ -561,7 +561,8 @@ def _bounds_note(held: dict, ranked: list[dict], baseline: dict, calibrated) -> 
     """What the verdict adds when the baseline needs a calibrated parameter at a bound of its range: which
     candidates' refits leave it inside, at what chi2 (shown, not judged: a range is the user's prior, and
     a parameter pressed against it may stand in for missing physics, or the range may be too narrow)."""
-    units = {u.name: (u.factor.unit if u.factor is not None else "") for u in calibrated}
+    # a dimensionless parameter ("1") is shown as a bare number
+    units = {u.name: (u.factor.unit if u.factor is not None and u.factor.unit != "1" else "") for u in calibrated}
     shown = ", ".join(f"{name} at the {side} end" for name, side in held.items())
     freeing = [c for c in ranked if c["frees"]]
     text = (f" The model without any candidate holds {shown} of its calibration range: a parameter pressed "
