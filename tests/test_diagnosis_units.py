@@ -16,6 +16,7 @@ from demcal.diagnosis.verdict import analyse, separating_geometries
 from demcal.diagnosis.probes import MAGNITUDES, Probe
 from demcal.diagnosis.refit import Evaluation, Hypothesis, correction, propose, unfinished, usable_magnitudes
 from demcal.evaluation.elements import Element, elements
+from demcal.evaluation.factors import Factor
 from demcal.evaluation.sensitivity import Sensitivity, Unknown, linear_fit
 from demcal.responses.curves import regions
 from demcal.results import EffectChange
@@ -539,7 +540,6 @@ def test_study_file_checks_for_the_new_fields(tmp_path):
 
 def test_parameter_uncertainty_and_identifiability_from_sensitivities():
     from demcal.calibrate.uncertainty import analyse
-    from demcal.evaluation.factors import Factor
 
     def sens(columns):
         items = [Element("t", f"o{i}", 0.0, 1.0, "1") for i in range(len(columns[0]))]
@@ -753,7 +753,6 @@ def test_a_parameter_the_baseline_holds_at_a_bound_is_named_with_the_refits_that
     # at coded 0.5, rolling resistance's keeps it at the top
     args = ([-6.0, -6.0], {"cohesion": (0.8, [0.3, -0.2])}, {"cohesion": [[1.5, 1.5], [3.0, 3.0], [6.0, 6.0]]})
     study, sens, cal, hyps, items = _hypotheses(tmp_path / "a", *args, coded=0.5)
-    from demcal.evaluation.factors import Factor
     cal[0] = Unknown("friction_pp", 1.0, -1.0, 1.0, -0.2, factor=Factor("friction_pp", 0.1, 0.9, unit="1"))
     held = Hypothesis("rolling_resistance", hyps[1].probe, [replace(hyps[1].evaluations[0], coded=np.ones(1))])
     d = analyse(study, sens, cal, hyps + [held], items)
