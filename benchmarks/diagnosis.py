@@ -14,7 +14,10 @@ and seed the whole loop runs through the command line, as a user would run it:
 
     calibrate -> compare -> diagnose -> add-effect TRUTH -> calibrate -> compare
 
-and one record is appended to benchmarks/results/diagnosis.json at once (schema in docs/developing.md). The
+and one record is appended to benchmarks/results/diagnosis.json at once (schema in docs/developing.md);
+the loop's whole diagnosis (`demcal diagnose --json`: every candidate's refit, trends, probes and noise
+bars) is written to benchmarks/results/diagnoses/CASE-sSEED.json as soon as it is made, so that a loop
+stopped later keeps it and anyone can read the verdicts again without running anything. The
 runs live in benchmarks/results/diagnosis-work/ (not committed): an interrupted benchmark, run again,
 takes its finished records as they are and its runs from the store.
 """
@@ -36,6 +39,7 @@ HERE = Path(__file__).resolve().parent
 CASES = HERE / "diagnosis_cases"
 RESULTS = HERE / "results" / "diagnosis.json"
 WORK = HERE / "results" / "diagnosis-work"
+DIAGNOSES = HERE / "results" / "diagnoses"
 REPLICATES = "2"  # seeds of compare and diagnose (the suite's fast cases use the same)
 
 
@@ -71,6 +75,17 @@ def runs_of(result: dict, key: str = "runs") -> int:
     return sum(int(stage.get(key, 0)) for stage in runs.values())
 
 
+def keep_diagnosis(case: str, seed: int, commit: str, diagnosis: dict) -> Path:
+    """The loop's whole diagnosis, with the commit it ran on, written at once (replacing an earlier loop's)."""
+    DIAGNOSES.mkdir(parents=True, exist_ok=True)
+    path = DIAGNOSES / f"{case}-s{seed}.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"case": case, "seed": seed, "demcal_commit": commit, "diagnosis": diagnosis},
+                              indent=1) + "\n")
+    tmp.replace(path)
+    return path
+
+
 def one(case: Path, seed: int, commit: str) -> dict:
     truth = json.loads((case / "truth.json").read_text())
     folder = WORK / f"{case.name}-s{seed}"
@@ -84,6 +99,7 @@ def one(case: Path, seed: int, commit: str) -> dict:
     step("calibrate", demcal("calibrate", str(folder)))
     before = step("compare", demcal("compare", str(folder), "--replicates", REPLICATES))
     diagnosis = step("diagnose", demcal("diagnose", str(folder), "--replicates", REPLICATES))
+    keep_diagnosis(case.name, seed, commit, diagnosis)
     after = before
     if truth["effect"]:
         subprocess.run([str(Path(sys.executable).with_name("demcal")), "add-effect", str(folder), truth["effect"]],
