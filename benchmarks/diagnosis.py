@@ -33,6 +33,7 @@ from pathlib import Path
 
 import tomlkit
 
+from demcal.core.fileio import atomic_write
 from demcal.diagnosis.verdict import leads
 
 HERE = Path(__file__).resolve().parent
@@ -77,12 +78,9 @@ def runs_of(result: dict, key: str = "runs") -> int:
 
 def keep_diagnosis(case: str, seed: int, commit: str, diagnosis: dict) -> Path:
     """The loop's whole diagnosis, with the commit it ran on, written at once (replacing an earlier loop's)."""
-    DIAGNOSES.mkdir(parents=True, exist_ok=True)
     path = DIAGNOSES / f"{case}-s{seed}.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"case": case, "seed": seed, "demcal_commit": commit, "diagnosis": diagnosis},
-                              indent=1) + "\n")
-    tmp.replace(path)
+    atomic_write(path, json.dumps({"case": case, "seed": seed, "demcal_commit": commit, "diagnosis": diagnosis},
+                                  indent=1) + "\n")
     return path
 
 
@@ -234,10 +232,7 @@ def main() -> int:
                 print(f"{case.name} seed {seed}: {e}", flush=True)
                 continue
             records = [r for r in records if not (r["case"] == case.name and r["seed"] == seed)] + [record]
-            RESULTS.parent.mkdir(parents=True, exist_ok=True)
-            tmp = RESULTS.with_suffix(".tmp")
-            tmp.write_text(json.dumps(records, indent=1) + "\n")
-            tmp.replace(RESULTS)  # each finished record at once
+            atomic_write(RESULTS, json.dumps(records, indent=1) + "\n")  # each finished record at once
             print(f"{case.name} seed {seed}: {record['verdict_kind']}, ranked {record['ranked']}, "
                   f"{record['runs']} runs, {record['wall_s']:.0f} s", flush=True)
     print(table(records))
