@@ -17,7 +17,7 @@ scatter that grows with the level of a response does not pass for an effect's (t
 the calibrated point, did: spread.py). An effect that adds randomness should bring that excess down
 where the plain model leaves it; the column shows whether any did.
 
-    python3 benchmarks/signals.py
+    .venv/bin/python benchmarks/signals.py
 
 Writes benchmarks/results/signals.json (one record per kept diagnosis; a set whose store is not on this
 machine keeps the confirmed-point figures an earlier run of this script wrote for the same loop).
@@ -26,10 +26,15 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from demcal.diagnosis.spread import replicate_scatter
+from demcal.evaluation.elements import elements
+from demcal.evaluation.scatter import pool
+from demcal.runs.listing import rows
+from demcal.study.loader import load
 
 HERE = Path(__file__).resolve().parent
 DIAGNOSES = HERE / "results" / "diagnoses"
@@ -51,9 +56,9 @@ def _trend(diagnosis: dict) -> tuple[str, bool]:
 
 
 def _confirmed_runs(runs: list, point: dict, effects: set[str], seeds: set[int]) -> list:
-    """The store's finished runs on the confirmation seeds at one hypothesis's point (its parameter values
-    to 1e-9, relative) with exactly these effects switched on."""
-    return [r for r in runs if r.spec.seed in seeds and set(r.spec.effects) == effects
+    """The store's finished (test, run) pairs on the confirmation seeds at one hypothesis's point (its
+    parameter values to 1e-9, relative) with exactly these effects switched on."""
+    return [(test, r) for test, r in runs if r.spec.seed in seeds and set(r.spec.effects) == effects
             and all(name in r.spec.params and math.isclose(r.spec.params[name], value, rel_tol=1e-9, abs_tol=1e-12)
                     for name, value in point.items())]
 
@@ -65,31 +70,21 @@ def at_confirmed(case: str, seed: int, d: dict) -> dict[str, tuple[float, float]
     folder = WORK / f"{case}-s{seed}"
     if not (folder / "runs").is_dir():
         return None
-    sys.path.insert(0, str(HERE.parent / "src"))
-    from demcal.diagnosis.spread import replicate_scatter
-    from demcal.evaluation.elements import elements
-    from demcal.runs.listing import rows
-    from demcal.study.loader import load
     study = load(folder / "study.toml")
     items = elements(study)
-    runs = [r.result for r in rows(study) if r.result is not None and r.result.ok]
+    runs = [(row.test, row.result) for row in rows(study) if row.result is not None and row.result.ok]
     seeds = set(d["confirm_seeds"])
-    fixed = {k: v for k, v in d["parameters"].items()}
     out = {}
     for name, effect, h in ([("baseline", None, d["baseline"])]
                             + [(c["effect"], c["effect"], c) for c in d["candidates"]]):
-        point = {**fixed, **h["recalibrated"], **(h.get("parameters") or {})}
-        if effect is None:
-            point = {k: v for k, v in point.items() if k in d["baseline"]["recalibrated"] or k in fixed}
+        point = {**d["parameters"], **h["recalibrated"], **(h.get("parameters") or {})}
         mine = _confirmed_runs(runs, point, set(d["effects"]) | ({effect} if effect else set()), seeds)
         if len(mine) < 2 * len(study.tests):
             continue
         std, dof = np.zeros(len(items)), np.zeros(len(items), int)
         for i, e in enumerate(items):
-            v = np.array([e.simulated(r.responses) for r in mine if r.spec.geometry == study.spec(e.test).geometry
-                          and r.spec.conditions == study.spec(e.test).conditions], float)
-            v = v[np.isfinite(v)]
-            std[i], dof[i] = (float(np.std(v, ddof=1)), len(v) - 1) if len(v) >= 2 else (math.nan, 0)
+            values = np.array([e.simulated(r.responses) for test, r in mine if test == e.test], float)
+            std[i], dof[i], _ = pool([values], math.nan)
         s = replicate_scatter(items, std, dof)
         out[name] = (s["chi2"], s["bar"])
     return out
@@ -116,22 +111,22 @@ def _confirmed_text(at: dict[str, tuple[float, float]] | None) -> str:
 
 
 def main() -> None:
-    rows = [row(json.loads(p.read_text())) for p in sorted(DIAGNOSES.glob("*.json"))]
+    records = [row(json.loads(p.read_text())) for p in sorted(DIAGNOSES.glob("*.json"))]
     earlier = {(r["case"], r["seed"], r["demcal_commit"]): r for r in json.loads(OUT.read_text())} if OUT.exists() else {}
-    for r in rows:
+    for r in records:
         if r["at_confirmed"] is None:
             r["at_confirmed"] = earlier.get((r["case"], r["seed"], r["demcal_commit"]), {}).get("at_confirmed")
-    OUT.write_text(json.dumps(rows, indent=1) + "\n")
+    OUT.write_text(json.dumps(records, indent=1) + "\n")
     print("| case | set | truth | verdict (first) | chi2 at the calibrated point (dof) | largest residual trend "
           "| beyond 2 sd | scatter excess chi2 / 99 % bar | the same at each confirmed point (excess: beyond its 99 % bar) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
+    for r in records:
         scatter = "-" if r["scatter_chi2"] is None else f"{r['scatter_chi2']:.1f} / {r['scatter_bar']:.1f}"
         print(f"| {r['case']} | {r['seed']} | {r['truth'] or 'nothing'} | {r['verdict']} ({r['first'] or '-'}) | "
               f"{r['chi2']:.1f} ({r['dof']}) | {r['trend']} | {'yes' if r['trend_significant'] else 'no'} | "
               f"{scatter}{' excess' if r['scatter_excess'] else ''} | {_confirmed_text(r['at_confirmed'])} |")
-    null = [r for r in rows if r["truth"] is None]
-    missed = [r for r in rows if r["truth"] is not None and r["verdict"] == "nothing"]
+    null = [r for r in records if r["truth"] is None]
+    missed = [r for r in records if r["truth"] is not None and r["verdict"] == "nothing"]
     for name, group in (("null sets", null), ("effect sets judged 'nothing'", missed)):
         print(f"\n{name}: {len(group)}; a residual trend beyond 2 sd in "
               f"{sum(r['trend_significant'] for r in group)}, the replicates' scatter in excess in "
